@@ -1,0 +1,535 @@
+"""Objective and constraints of one RHC subproblem (paper eq. 1-13), for a whole population.
+
+    F = w_φ Σ_v Σ_{i=1..m} Δφ_vi  +  w_S Σ_v Σ_{i=1..m+1} S_vi
+      + w_T Σ_v Σ_{i=1..m+1} Σ_{j≠v} r_j / d_vij
+      + w_d Σ_v Σ_{u≠v} Σ_{i=1..m} d_min / d_vui                                   (eq. 9)
+
+with yaw Δφ in rad (eq. 1, 10), segment lengths S in km (eq. 2, 11), d_vij the closest distance
+of segment i to threat j (eq. 4, 12) and d_vui the spacing of UAVs v and u (eq. 6, 13).
+
+The "∞" branches of eq. 10-13 are replaced by a separate total violation (DESIGN.md decision 3):
+the sum of how far each constraint is broken (rad for yaw, km for the rest). A plan is feasible
+exactly when that is 0. The optimiser ranks by (violation, cost), so every feasible plan beats
+every infeasible one and a smaller violation beats a larger one.
+
+Decisions (DESIGN.md):
+- 5: the turn at O from the current heading is constrained too (``constrain_initial_turn``).
+- 6: ``separation="time_sync"`` (default) flies every path at the common speed from t = 0 and
+  takes the closed-form closest point of approach (CPA) over every window where both UAVs fly
+  straight, up to ``separation_lookahead_s`` ahead (as ATC conflict detection does; the plan is
+  re-solved every Δt, so a conflict further out is met again in later cycles, long before it
+  can happen). ``"same_index"`` is the paper's literal eq. 6. The cost term is eq. 13 in both.
+- 7: threats move at their measured velocity over the plan's time (``threat_vel``); zero
+  velocities give the paper's static threats, where the CPA reduces exactly to eq. 4.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import numpy as np
+
+from planner_service.planning.equal_step import BoolArray, EqualStepFrame, FloatArray
+
+TINY = 1e-9
+
+
+@dataclass(frozen=True)
+class Limits:
+    max_yaw_rad: float
+    min_segment_km: float
+    min_separation_km: float
+    area_half_width_km: float
+
+
+@dataclass(frozen=True)
+class FixedTrack:
+    """An aircraft that must be kept separated from but is not optimised (done or silent UAV).
+
+    Its polyline is flown from t = 0 at the common speed, like a planned path.
+    """
+
+    x: FloatArray  # (Q,)
+    y: FloatArray  # (Q,)
+
+
+@dataclass(frozen=True)
+class HorizonProblem:
+    """One RHC subproblem: geometry of the cycle plus constraint limits and weights."""
+
+    frame: EqualStepFrame
+    heading_rad: FloatArray  # (N,) current heading at O, paper convention
+    threat_pos: FloatArray  # (K, 2) km
+    threat_vel: FloatArray  # (K, 2) km/s; zeros = static threats (the paper)
+    threat_radius_km: FloatArray  # (K,)
+    threat_mask: BoolArray  # (N, K): threat j applies to UAV v (not its target, alive)
+    limits: Limits
+    speed_kmps: float
+    weights: tuple[float, float, float, float] = (0.2, 0.2, 0.3, 0.3)
+    separation: str = "time_sync"
+    separation_lookahead_s: float = 30.0
+    constrain_initial_turn: bool = True
+    offset_bound_km: float = 10.0
+    fixed: tuple[FixedTrack, ...] = field(default_factory=tuple)
+    precision: str = "float64"
+
+    @property
+    def dimension(self) -> int:
+        return self.frame.n_uavs * self.frame.m
+
+    @cached_property
+    def threat_lists(self) -> ThreatLists:
+        return ThreatLists.build(self)
+
+    @cached_property
+    def _consts_by_size(self) -> dict[int, _Consts]:
+        return {}
+
+    def consts(self, n: int) -> _Consts:
+        """The hot path's constants, broadcast for a population of n (built once per n)."""
+        if n not in self._consts_by_size:
+            self._consts_by_size[n] = _Consts.build(self, n)
+        return self._consts_by_size[n]
+
+    @cached_property
+    def pairs(self) -> tuple[np.ndarray, np.ndarray]:
+        """Unordered pairs (a, b) of aircraft to separate; a is always a planned UAV.
+
+        Broad phase for ``time_sync``: two aircraft now further apart than d_min + 2 V H
+        cannot close to d_min within the look-ahead H, whatever the plan, so the pair is
+        dropped for this cycle (exact, not an approximation).
+        """
+        n_uavs = self.frame.n_uavs
+        a, b = np.triu_indices(n_uavs + len(self.fixed), k=1)
+        keep = a < n_uavs
+        if self.separation == "time_sync":
+            fixed = np.array([[t.x[0], t.y[0]] for t in self.fixed]).reshape(-1, 2)
+            start = np.concatenate([self.frame.origin, fixed])
+            gap = np.hypot(*(start[a] - start[b]).T)
+            lim = self.limits
+            keep &= (
+                gap <= lim.min_separation_km + 2.0 * self.speed_kmps * self.separation_lookahead_s
+            )
+        return a[keep], b[keep]
+
+    @cached_property
+    def index_pairs(self) -> tuple[np.ndarray, np.ndarray]:
+        """All unordered pairs with a planned UAV, for eq. 13's cost term."""
+        a, b = np.triu_indices(self.frame.n_uavs + len(self.fixed), k=1)
+        keep = a < self.frame.n_uavs
+        return a[keep], b[keep]
+
+
+@dataclass(frozen=True)
+class ThreatLists:
+    """Each UAV's own threats, padded to the same count K' (padding masked out): (N, K')."""
+
+    x: FloatArray
+    y: FloatArray
+    vx: FloatArray
+    vy: FloatArray
+    radius: FloatArray  # r_j where the threat applies, 0 on padding
+    mask: BoolArray
+
+    @classmethod
+    def build(cls, p: HorizonProblem) -> ThreatLists:
+        n_uavs = p.frame.n_uavs
+        count = int(p.threat_mask.sum(axis=1).max()) if p.threat_mask.size else 0
+        idx = np.zeros((n_uavs, count), dtype=int)
+        mask = np.zeros((n_uavs, count), dtype=bool)
+        for v in range(n_uavs):
+            js = np.flatnonzero(p.threat_mask[v])
+            idx[v, : js.size], mask[v, : js.size] = js, True
+        pos = p.threat_pos[idx] if count else np.zeros((n_uavs, 0, 2))
+        vel = p.threat_vel[idx] if count else np.zeros((n_uavs, 0, 2))
+        radius = np.where(mask, p.threat_radius_km[idx], 0.0) if count else np.zeros((n_uavs, 0))
+        return cls(pos[..., 0], pos[..., 1], vel[..., 0], vel[..., 1], radius, mask)
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    cost: FloatArray  # (n,) F of eq. 9 (finite even where infeasible)
+    violation: FloatArray  # (n,) total violation, 0 = feasible
+
+
+@dataclass(frozen=True)
+class Terms:
+    """Eq. 9's four terms (weighted) and each constraint's violation, per candidate."""
+
+    yaw: FloatArray
+    length: FloatArray
+    threat: FloatArray
+    separation: FloatArray
+    yaw_violation: FloatArray
+    segment_violation: FloatArray
+    threat_violation: FloatArray
+    separation_violation: FloatArray
+    boundary_violation: FloatArray
+
+    @property
+    def cost(self) -> FloatArray:
+        return self.yaw + self.length + self.threat + self.separation
+
+    @property
+    def violation(self) -> FloatArray:
+        return (
+            self.yaw_violation
+            + self.segment_violation
+            + self.threat_violation
+            + self.separation_violation
+            + self.boundary_violation
+        )
+
+
+@dataclass(frozen=True)
+class PlanBreakdown:
+    """One plan's cost terms and constraint margins (positive = satisfied), for tests and logs."""
+
+    cost: float
+    violation: float
+    yaw_cost: float
+    length_cost: float
+    threat_cost: float
+    separation_cost: float
+    violations: dict[str, float]
+    max_yaw_deg: float
+    min_segment_km: float
+    min_threat_distance_km: float
+    min_separation_km: float
+    max_abs_coordinate_km: float
+
+    @property
+    def feasible(self) -> bool:
+        return self.violation == 0.0
+
+
+def evaluate(problem: HorizonProblem, offsets: FloatArray) -> Evaluation:
+    """Cost and total violation of n plans, offsets (n, N, m) in km, in one vectorised pass."""
+    terms = cost_terms(problem, offsets)
+    return Evaluation(terms.cost, terms.violation)
+
+
+def cost_terms(problem: HorizonProblem, offsets: FloatArray) -> Terms:
+    return _Paths(problem, offsets).terms()
+
+
+def breakdown(problem: HorizonProblem, offsets: FloatArray) -> PlanBreakdown:
+    """Every term and margin of one plan, offsets (N, m)."""
+    paths = _Paths(problem, np.asarray(offsets, dtype=float)[None])
+    t = paths.terms()
+    seg_active = paths.c.seg_active[..., 0] > 0  # (S, N)
+    lengths = paths.length[..., 0][seg_active]
+    mask = problem.threat_lists.mask.T[:, None, :] & seg_active[None]  # (K', S, N)
+    threat_d = paths.threat_distance()[..., 0][mask]
+    sep = paths.separation_distance()[:, 0]
+    active = problem.frame.active.T
+    inner = np.concatenate([paths.px[1:-1, :, 0][active], paths.py[1:-1, :, 0][active]])
+    return PlanBreakdown(
+        cost=float(t.cost[0]),
+        violation=float(t.violation[0]),
+        yaw_cost=float(t.yaw[0]),
+        length_cost=float(t.length[0]),
+        threat_cost=float(t.threat[0]),
+        separation_cost=float(t.separation[0]),
+        violations={
+            "yaw": float(t.yaw_violation[0]),
+            "segment": float(t.segment_violation[0]),
+            "threat": float(t.threat_violation[0]),
+            "separation": float(t.separation_violation[0]),
+            "boundary": float(t.boundary_violation[0]),
+        },
+        max_yaw_deg=float(np.degrees(paths.max_yaw()[0])),
+        min_segment_km=_min_or_inf(lengths),
+        min_threat_distance_km=_min_or_inf(threat_d),
+        min_separation_km=_min_or_inf(sep),
+        max_abs_coordinate_km=float(np.max(np.abs(inner))) if inner.size else 0.0,
+    )
+
+
+def _min_or_inf(values: FloatArray) -> float:
+    return float(np.min(values)) if values.size else float("inf")
+
+
+class _Paths:
+    """Decoded paths of a population and the geometry the terms share.
+
+    The planner's hot path, written for the fewest element operations: arrays are laid out
+    (path index, UAV, candidate), with the population last and contiguous, and every constant
+    is broadcast to full shape once per population size, so that numpy runs each operation as
+    one flat loop rather than many short ones.
+    """
+
+    def __init__(self, problem: HorizonProblem, offsets: FloatArray) -> None:
+        self.p = problem
+        n = offsets.shape[0]
+        self.c = c = problem.consts(n)
+        y = np.ascontiguousarray(np.asarray(offsets).transpose(2, 1, 0), dtype=c.dtype)
+        self.px, self.py = problem.frame.decode_columns(y, c.basis)  # (Q, N, n)
+        self.sx = self.px[1:] - self.px[:-1]  # (S, N, n), S = m + 1
+        self.sy = self.py[1:] - self.py[:-1]
+        self.length_sq = self.sx * self.sx + self.sy * self.sy
+        self.length = np.sqrt(self.length_sq)
+
+    # -- eq. 1, 10 --------------------------------------------------------------------------
+    def yaw_angles(self) -> FloatArray:
+        """|Δφ| at P_1..P_m (m, N, n), zero where the waypoint is unused.
+
+        atan2(cross, dot) of consecutive segments is the signed turn, already in (-π, π].
+        """
+        ax, ay, bx, by = self.sx[:-1], self.sy[:-1], self.sx[1:], self.sy[1:]
+        turn = np.abs(np.arctan2(ax * by - ay * bx, ax * bx + ay * by))
+        if not self.c.all_active:
+            turn *= self.c.active
+        return turn
+
+    def initial_turn(self) -> FloatArray:
+        """|φ_1 - ψ|: the turn at O from the current heading (decision 5), (N, n)."""
+        hx, hy, bx, by = self.c.hx, self.c.hy, self.sx[0], self.sy[0]
+        return np.abs(np.arctan2(hx * by - hy * bx, hx * bx + hy * by))
+
+    def max_yaw(self) -> FloatArray:
+        yaw = self.yaw_angles().max(axis=(0, 1))
+        if self.p.constrain_initial_turn:
+            yaw = np.maximum(yaw, self.initial_turn().max(axis=0))
+        return yaw
+
+    # -- eq. 4, 12 (with moving threats, decision 7) -----------------------------------------
+    def segment_times(self) -> tuple[FloatArray, FloatArray]:
+        """Start and end time of every segment flown at the common speed from t = 0."""
+        dur = self.length * (1.0 / self.p.speed_kmps)
+        end = np.cumsum(dur, axis=0)
+        return end - dur, end
+
+    def threat_distance(self) -> FloatArray:
+        """Closest distance of each segment to each of its UAV's threats: (K', S, N, n).
+
+        The threat moves v_j t while the UAV flies the segment, so the relative motion is a
+        straight line and eq. 4's clamped foot point applies to it unchanged. With v_j = 0 this
+        is eq. 4 exactly: the foot parameter (P_{i-1}T · P_{i-1}P_i) / |P_{i-1}P_i|² clamped
+        to [0, 1].
+        """
+        c = self.c
+        ax, ay, dx, dy = self.px[:-1], self.py[:-1], self.sx, self.sy
+        if c.moving_threats:
+            t0, t1 = self.segment_times()
+            dur = t1 - t0
+            rx = ax - (c.threat_x + c.threat_vx * t0)
+            ry = ay - (c.threat_y + c.threat_vy * t0)
+            dx, dy = dx - c.threat_vx * dur, dy - c.threat_vy * dur
+            dd = dx * dx + dy * dy
+        else:
+            rx, ry, dd = ax - c.threat_x, ay - c.threat_y, self.length_sq
+        u = rx * dx
+        u += ry * dy
+        u /= np.maximum(dd, TINY)
+        np.minimum(u, 0.0, out=u)  # minus the foot parameter, clamped to [-1, 0]
+        np.maximum(u, -1.0, out=u)
+        ex, ey = rx - u * dx, ry - u * dy
+        return np.sqrt(ex * ex + ey * ey)
+
+    # -- eq. 6, 13 ---------------------------------------------------------------------------
+    def _pair_windows(self) -> tuple[FloatArray, ...]:
+        """For every pair and every (segment of a, segment of b) flown at a common time inside
+        the look-ahead: relative position at the window's start, relative velocity, and the
+        window's length (< 0: no common time). Shapes (S', S', P, n).
+
+        Only the first S' segments can start inside the look-ahead, since segment i starts no
+        earlier than i·d / V. Each segment is written x(t) = c + w t.
+        """
+        k, (a, b) = self.c.lookahead_segments, self.p.pairs
+        t0, t1 = self.segment_times()
+        t0, t1 = t0[:k], np.minimum(t1[:k], self.p.separation_lookahead_s)
+        inv = self.p.speed_kmps / np.maximum(self.length[:k], TINY)
+        wx, wy = self.sx[:k] * inv, self.sy[:k] * inv
+        lines = np.stack([self.px[:k] - wx * t0, self.py[:k] - wy * t0, wx, wy, t0, t1])
+        if self.p.fixed:
+            lines = np.concatenate([lines, self.c.fixed_lines[:, :k]], axis=2)
+        la, lb = lines[:, :, None, a], lines[:, None, :, b]  # (6, S', 1, P, n), (6, 1, S', P, n)
+        lo = np.maximum(la[4], lb[4])
+        span = np.minimum(la[5], lb[5]) - lo
+        rel = la[:4] - lb[:4]
+        dvx, dvy = rel[2], rel[3]
+        return rel[0] + dvx * lo, rel[1] + dvy * lo, dvx, dvy, span
+
+    def separation_distance(self) -> FloatArray:
+        """Minimum spacing per unordered pair (P, n), by the configured model."""
+        if self.p.pairs[0].size == 0:
+            return np.zeros((0, self.px.shape[-1]), dtype=self.px.dtype)
+        if self.p.separation == "same_index":  # here pairs == index_pairs
+            dx, dy = self._same_index_deltas()
+            return np.sqrt((dx * dx + dy * dy).min(axis=0))
+        # Closed-form CPA inside every common window (BlueSky's state-based detector):
+        # t_cpa = -(r · v) / |v|², clamped to the window.
+        rx, ry, dvx, dvy, span = self._pair_windows()
+        t_cpa = (rx * dvx + ry * dvy) / np.maximum(dvx * dvx + dvy * dvy, TINY)
+        np.clip(t_cpa, -np.maximum(span, 0.0), 0.0, out=t_cpa)  # holds -t_cpa
+        ex, ey = rx - dvx * t_cpa, ry - dvy * t_cpa
+        d2 = ex * ex + ey * ey
+        d2[span < 0.0] = np.inf
+        return np.sqrt(d2.min(axis=(0, 1)))
+
+    def _same_index_deltas(self) -> tuple[FloatArray, FloatArray]:
+        a, b = self.p.index_pairs
+        px, py = self.px[1:-1], self.py[1:-1]
+        if self.p.fixed:
+            px = np.concatenate([px, self.c.fixed_x], axis=1)
+            py = np.concatenate([py, self.c.fixed_y], axis=1)
+        return px.take(a, axis=1) - px.take(b, axis=1), py.take(a, axis=1) - py.take(b, axis=1)
+
+    def separation_cost(self) -> FloatArray:
+        """Eq. 13's finite branch: Σ over ordered pairs (v, u), i = 1..m, d_min / d(P_vi, P_ui).
+
+        The cost term stays the paper's in both separation models: it is a soft incentive to
+        spread out. What keeps aircraft apart is the constraint, which ``time_sync`` judges at
+        equal time (``separation_distance``).
+        """
+        if self.p.index_pairs[0].size == 0:
+            return np.zeros(self.px.shape[-1], dtype=self.px.dtype)
+        dx, dy = self._same_index_deltas()
+        inv = 1.0 / np.sqrt(np.maximum(dx * dx + dy * dy, TINY))
+        return (2.0 * self.p.limits.min_separation_km) * inv.sum(axis=(0, 1))
+
+    # -- all terms ---------------------------------------------------------------------------
+    def terms(self) -> Terms:
+        p, lim, c = self.p, self.p.limits, self.c
+        w_yaw, w_len, w_threat, w_sep = p.weights
+        zeros = np.zeros(self.px.shape[-1], dtype=c.dtype)
+        yaw = self.yaw_angles()
+        yaw_excess = np.maximum(yaw - lim.max_yaw_rad, 0.0).sum(axis=(0, 1))
+        if p.constrain_initial_turn:
+            yaw_excess += np.maximum(self.initial_turn() - lim.max_yaw_rad, 0.0).sum(axis=0)
+        length = self.length if c.all_active else self.length * c.seg_active
+        segment_excess = np.maximum(lim.min_segment_km - length, 0.0)
+        if not c.all_active:
+            segment_excess *= c.segment_checked
+        if p.threat_lists.mask.any():
+            d = self.threat_distance()
+            threat = (c.threat_radius / np.maximum(d, TINY)).sum(axis=(0, 1, 2))
+            threat_excess = np.maximum(c.threat_radius - d, 0.0).sum(axis=(0, 1, 2))
+        else:
+            threat = threat_excess = zeros
+        if p.pairs[0].size:
+            sep_excess = np.maximum(lim.min_separation_km - self.separation_distance(), 0.0)
+            sep_excess = sep_excess.sum(axis=0)
+        else:
+            sep_excess = zeros
+        sep_cost = self.separation_cost() if p.index_pairs[0].size else zeros
+        half = lim.area_half_width_km
+        out = np.maximum(np.abs(self.px[1:-1]) - half, 0.0) + np.maximum(
+            np.abs(self.py[1:-1]) - half, 0.0
+        )
+        if not c.all_active:
+            out *= c.active
+        return Terms(
+            yaw=w_yaw * yaw.sum(axis=(0, 1)),
+            length=w_len * length.sum(axis=(0, 1)),
+            threat=w_threat * threat,
+            separation=w_sep * sep_cost,
+            yaw_violation=yaw_excess,
+            segment_violation=segment_excess.sum(axis=(0, 1)),
+            threat_violation=threat_excess,
+            separation_violation=sep_excess,
+            boundary_violation=out.sum(axis=(0, 1)),
+        )
+
+
+@dataclass(frozen=True)
+class _Consts:
+    """Per-cycle constants of the hot path, broadcast to full shape for a population of n and
+    cast to the working precision once."""
+
+    dtype: np.dtype
+    all_active: bool
+    active: FloatArray  # (m, N, n)
+    seg_active: FloatArray  # (S, N, n)
+    segment_checked: FloatArray  # (S, N, n): S_min applies
+    basis: tuple[FloatArray, ...]  # stations x, y, cos θ, sin θ, active: (m, N, n)
+    hx: FloatArray  # (N, n) current heading unit vector
+    hy: FloatArray
+    moving_threats: bool
+    threat_x: FloatArray  # (K', S, N, n)
+    threat_y: FloatArray
+    threat_vx: FloatArray
+    threat_vy: FloatArray
+    threat_radius: FloatArray  # r_j, zero on padding and unused segments
+    lookahead_segments: int
+    fixed_lines: FloatArray  # (6, S, F, n): c_x, c_y, w_x, w_y, t0, t1 of fixed tracks
+    fixed_x: FloatArray  # (m, F, n) fixed tracks' points at the waypoint indices
+    fixed_y: FloatArray
+
+    @classmethod
+    def build(cls, p: HorizonProblem, n: int) -> _Consts:
+        f, dt = p.frame, np.dtype(p.precision)
+        used = f.waypoints_used
+        seg_active = np.arange(f.m + 1)[:, None] <= used[None, :]  # (S, N)
+        tl = p.threat_lists
+        q = f.m + 2
+        fx = np.stack([_resample(t.x, q) for t in p.fixed]) if p.fixed else np.zeros((0, q))
+        fy = np.stack([_resample(t.y, q) for t in p.fixed]) if p.fixed else np.zeros((0, q))
+
+        def full(x: np.ndarray) -> FloatArray:
+            """(...,) -> (..., n), contiguous, in the working precision."""
+            x = np.asarray(x)
+            return np.ascontiguousarray(np.broadcast_to(x[..., None], (*x.shape, n)), dtype=dt)
+
+        def per_threat(x: np.ndarray) -> FloatArray:
+            """(N, K') -> (K', S, N, n)."""
+            return full(np.broadcast_to(x.T[:, None, :], (x.shape[1], f.m + 1, x.shape[0])))
+
+        sx, sy = f.stations
+        return cls(
+            dtype=dt,
+            all_active=bool(f.active.all()),
+            active=full(f.active.T),
+            seg_active=full(seg_active),
+            segment_checked=full(seg_active & (used[None, :] > 0)),
+            basis=(
+                full(sx.T),
+                full(sy.T),
+                full(np.broadcast_to(f.cos[None, :], sx.T.shape)),
+                full(np.broadcast_to(f.sin[None, :], sx.T.shape)),
+                full(f.active.T),
+            ),
+            hx=full(np.cos(p.heading_rad)),
+            hy=full(np.sin(p.heading_rad)),
+            moving_threats=bool(np.any(tl.vx) or np.any(tl.vy)),
+            threat_x=per_threat(tl.x),
+            threat_y=per_threat(tl.y),
+            threat_vx=per_threat(tl.vx),
+            threat_vy=per_threat(tl.vy),
+            threat_radius=per_threat(tl.radius) * full(seg_active)[None],
+            lookahead_segments=_segments_in_lookahead(p, f.m + 1),
+            fixed_lines=full(np.stack(_fixed_segments(fx, fy, p.speed_kmps)).transpose(0, 2, 1)),
+            fixed_x=full(fx[:, 1:-1].T),
+            fixed_y=full(fy[:, 1:-1].T),
+        )
+
+
+def _resample(v: FloatArray, q: int) -> FloatArray:
+    """A fixed track's polyline padded (by repeating its end) or cut to q points."""
+    v = np.asarray(v, dtype=float)
+    if v.size >= q:
+        return v[:q]
+    return np.concatenate([v, np.full(q - v.size, v[-1])])
+
+
+def _segments_in_lookahead(p: HorizonProblem, total: int) -> int:
+    """How many leading segments can start within the look-ahead, for any UAV (at least 1)."""
+    step = float(np.min(p.frame.along[:, 0])) if p.frame.m else 0.0
+    if step <= 0.0:
+        return total
+    starts_before = int(np.ceil(p.separation_lookahead_s * p.speed_kmps / step))
+    return max(1, min(total, starts_before))
+
+
+def _fixed_segments(fx: FloatArray, fy: FloatArray, speed: float) -> tuple[FloatArray, ...]:
+    """Line form x(t) = c + w t of fixed tracks' segments with their time spans: six (F, S)."""
+    sx, sy = np.diff(fx, axis=1), np.diff(fy, axis=1)
+    length = np.sqrt(sx * sx + sy * sy)
+    dur = length / speed
+    t1 = np.cumsum(dur, axis=1)
+    t0 = t1 - dur
+    inv = speed / np.maximum(length, TINY)
+    wx, wy = sx * inv, sy * inv
+    return fx[:, :-1] - wx * t0, fy[:, :-1] - wy * t0, wx, wy, t0, t1

@@ -1,0 +1,238 @@
+"""Firefly algorithm (paper section 4.1, eq. 14-17) and the improved FA (section 4.2, eq. 18).
+
+Both move the whole population at once; there is no Python loop over fireflies.
+
+Search space. A firefly holds every UAV's lateral offsets, D = N * m (DESIGN.md decision 4),
+stored in unit coordinates u = y' / bound in [-1, 1]^D. Distances between fireflies are
+normalised, r_ij = |u_i - u_j| / sqrt(D) in [0, 2], because on raw km (random fireflies ~33 km
+apart in D = 16) exp(-γ r²) underflows and attraction vanishes. With γ = 1 (Table 2) β then
+spans [e^-4, 1], which is what the paper's γ = 1 needs to mean anything.
+
+Brightness. Candidates are ranked by (violation, cost) (Deb's rules; DESIGN.md decision 3) and
+a firefly's own brightness is I_i0 = 1 - rank_i / n. A flat "∞" for every infeasible plan would
+make a wholly infeasible swarm equally dark everywhere, so it would never move; ranking grades
+violation and needs no scale for the cost.
+
+Per iteration k:
+    I_ji = I_j0 · exp(-γ r_ij)                                  (eq. 14, relative brightness)
+    j*   = argmax_j I_ji;  if I_j*i <= I_i0:  x_i += λ α_k,  λ ~ U[-1, 1]^D     (eq. 15)
+    else FA:  x_i += β_j*i (x_j* - x_i)                          (eq. 16)
+         IFA: x_i += β_j*i S^k ⊙ (x_j* - x_i),  S^k ~ U[0, 1]^D  (eq. 18)
+    β_ji = β0 · exp(-γ r_ij²)                                    (eq. 17)
+with α_k = α · damping^k. Positions are clipped to the bounds.
+
+Improved FA, subgroup re-initialisation (4.2.1): after the move, firefly i counts the others
+within d_near; if that count exceeds n·C, i and those neighbours are re-drawn uniformly.
+d_near is an RMS waypoint distance in metres (|x_i - x_j| / sqrt(D), x in km): Table 2's
+d_near = 10 then reads "plans whose waypoints differ by 10 m RMS are the same plan". Read as
+km (or as raw unit distance) every pair of fireflies is "near" and the swarm is re-drawn every
+iteration, so it never converges.
+
+Elitism. The brightest firefly has no brighter neighbour; its random move (eq. 15) is kept only
+if it is better, so the best plan stays in the swarm, and it is never re-initialised. The best
+ever seen is returned.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from planner_service.planning.equal_step import FloatArray
+
+Objective = Callable[[FloatArray], tuple[FloatArray, FloatArray]]
+"""Maps positions (n, D) in km to (cost, violation), each (n,)."""
+
+VARIANTS = ("fa", "ifa")
+
+
+@dataclass(frozen=True)
+class FireflySettings:
+    variant: str = "ifa"  # "fa" = eq. 14-17, "ifa" = eq. 18 + subgroup re-initialisation
+    population: int = 100
+    iterations: int = 100
+    gamma: float = 1.0
+    beta0: float = 1.0
+    alpha: float = 0.05
+    alpha_damping: float = 0.97
+    subgroup_fraction: float = 0.2  # C
+    d_near_m: float = 10.0
+
+    def __post_init__(self) -> None:
+        if self.variant not in VARIANTS:
+            raise ValueError(f"variant must be one of {VARIANTS}, got {self.variant!r}")
+        if self.population < 2 or self.iterations < 0:
+            raise ValueError("population must be >= 2 and iterations >= 0")
+
+
+@dataclass(frozen=True)
+class OptimResult:
+    x: FloatArray  # (D,) best position, km
+    cost: float
+    violation: float
+    evaluations: int
+    history_cost: FloatArray  # (iterations + 1,) best-so-far cost after each iteration
+    history_violation: FloatArray
+    reinitialised: int  # fireflies re-drawn by the subgroup rule, over the run
+
+    @property
+    def feasible(self) -> bool:
+        return self.violation == 0.0
+
+
+def _better(cost_a: float, viol_a: float, cost_b: float, viol_b: float) -> bool:
+    """Deb's order: smaller violation first, then smaller cost."""
+    return (viol_a, cost_a) < (viol_b, cost_b)
+
+
+def brightness(order: np.ndarray) -> FloatArray:
+    """I_i0 = 1 - rank_i / n, from the population sorted best first under (violation, cost)."""
+    n = order.shape[0]
+    light = np.empty(n)
+    light[order] = 1.0 - np.arange(n) / n
+    return light
+
+
+def deb_order(cost: FloatArray, violation: FloatArray) -> np.ndarray:
+    """Indices best first: smaller violation first, then smaller cost (Deb's rules)."""
+    return np.lexsort((cost, violation))
+
+
+class PairDistances:
+    """Squared normalised distances r_ij² = |u_i - u_j|² / D of a population, (n, n).
+
+    Kept up to date row by row: between the crowding check of one iteration and the attraction
+    step of the next only the re-drawn fireflies and a reverted elite move. Computed in float32
+    through one matrix product: the distances only choose whom to follow and how far, while the
+    positions themselves stay in float64.
+    """
+
+    def __init__(self, u: FloatArray) -> None:
+        # Scaled by 1/sqrt(D) up front so that the products are already r².
+        self.u32 = (u * (1.0 / np.sqrt(u.shape[1]))).astype(np.float32)
+        self.norms = (self.u32 * self.u32).sum(axis=1)
+        self.sq = self._rows(self.u32, self.norms)
+
+    def _rows(self, rows: FloatArray, row_norms: FloatArray) -> FloatArray:
+        d2 = rows @ self.u32.T
+        d2 *= np.float32(-2.0)
+        d2 += row_norms[:, None]
+        d2 += self.norms[None, :]
+        np.maximum(d2, 0.0, out=d2)
+        return d2
+
+    def replace_rows(self, u: FloatArray, rows: np.ndarray) -> None:
+        if rows.size:
+            moved = (u[rows] * (1.0 / np.sqrt(u.shape[1]))).astype(np.float32)
+            self.u32[rows] = moved
+            self.norms[rows] = (moved * moved).sum(axis=1)
+            block = self._rows(moved, self.norms[rows])
+            self.sq[rows, :] = block
+            self.sq[:, rows] = block.T
+
+
+def normalised_sq_distances(u: FloatArray) -> FloatArray:
+    """r_ij² = |u_i - u_j|² / D for all pairs, (n, n)."""
+    return PairDistances(u).sq
+
+
+def crowded_subgroups(sq_dist: FloatArray, d_near: float, fraction: float) -> np.ndarray:
+    """Fireflies to re-draw (4.2.1): each i with more than n·C others within d_near, plus those
+    others. ``sq_dist`` are squared distances in the unit of ``d_near``."""
+    n = sq_dist.shape[0]
+    near = sq_dist < d_near * d_near
+    # Every firefly is within d_near of itself: count the others only.
+    crowded = np.count_nonzero(near, axis=1) - near.diagonal() > n * fraction
+    if not crowded.any():
+        return crowded
+    np.fill_diagonal(near, False)
+    return crowded | near[crowded].any(axis=0)
+
+
+class FireflyOptimizer:
+    """FA or improved FA on a box [-bound, bound]^D, minimising under Deb's order."""
+
+    def __init__(self, settings: FireflySettings) -> None:
+        self.settings = settings
+
+    def minimize(
+        self,
+        objective: Objective,
+        dimension: int,
+        bound: float,
+        rng: np.random.Generator,
+        initial: FloatArray | None = None,
+    ) -> OptimResult:
+        """Run t_max iterations. ``initial`` (k, D) km seeds the first k fireflies."""
+        s = self.settings
+        n, d = s.population, dimension
+        u = rng.uniform(-1.0, 1.0, size=(n, d))
+        if initial is not None and len(initial):
+            seeds = np.clip(np.asarray(initial, dtype=float)[:n] / bound, -1.0, 1.0)
+            u[: len(seeds)] = seeds
+        cost, viol = objective(u * bound)
+        evaluations = n
+        order = deb_order(cost, viol)
+        best = int(order[0])
+        best_u, best_cost, best_viol = u[best].copy(), float(cost[best]), float(viol[best])
+        hist_c, hist_v = [best_cost], [best_viol]
+        d_near_unit = s.d_near_m / 1000.0 / bound
+        reinitialised = 0
+        rows = np.arange(n)
+        dist = PairDistances(u)
+        gamma_r = np.float32(s.gamma)
+        for k in range(s.iterations):
+            log_light = np.log(brightness(order))
+            elite = int(order[0])
+            # Eq. 14 in logs: argmax_j I_j exp(-γ r_ij) = argmax_j (ln I_j - γ r_ij).
+            score = np.sqrt(dist.sq)
+            score *= -gamma_r
+            score += log_light.astype(np.float32)[None, :]
+            score.ravel()[:: n + 1] = -np.inf  # nobody follows itself
+            j = np.argmax(score, axis=1)
+            attracted = score[rows, j] > log_light
+            beta = s.beta0 * np.exp(-s.gamma * dist.sq[rows, j].astype(float))  # eq. 17
+            draws = rng.random(size=(2, n, d))
+            step = u[j] - u
+            if s.variant == "ifa":
+                step *= draws[0]  # eq. 18's S^k
+            alpha = s.alpha * s.alpha_damping**k
+            walk = (2.0 * alpha) * draws[1] - alpha  # eq. 15: λ α, λ ~ U[-1, 1]
+            new_u = u + np.where(attracted[:, None], beta[:, None] * step, walk)
+            np.minimum(new_u, 1.0, out=new_u)
+            np.maximum(new_u, -1.0, out=new_u)
+            dist = PairDistances(new_u)
+            changed = np.zeros(n, dtype=bool)
+            if s.variant == "ifa":
+                redraw = crowded_subgroups(dist.sq, d_near_unit, s.subgroup_fraction)
+                redraw[elite] = False
+                count = int(redraw.sum())
+                if count:
+                    new_u[redraw] = rng.uniform(-1.0, 1.0, size=(count, d))
+                    reinitialised += count
+                    changed |= redraw
+            new_cost, new_viol = objective(new_u * bound)
+            evaluations += n
+            # The elite keeps its place unless its own trial move is better (elitism).
+            if not _better(new_cost[elite], new_viol[elite], cost[elite], viol[elite]):
+                new_u[elite], new_cost[elite], new_viol[elite] = u[elite], cost[elite], viol[elite]
+                changed[elite] = True
+            dist.replace_rows(new_u, np.flatnonzero(changed))
+            u, cost, viol = new_u, new_cost, new_viol
+            order = deb_order(cost, viol)
+            i = int(order[0])
+            if _better(float(cost[i]), float(viol[i]), best_cost, best_viol):
+                best_u, best_cost, best_viol = u[i].copy(), float(cost[i]), float(viol[i])
+            hist_c.append(best_cost)
+            hist_v.append(best_viol)
+        return OptimResult(
+            x=best_u * bound,
+            cost=best_cost,
+            violation=best_viol,
+            evaluations=evaluations,
+            history_cost=np.array(hist_c),
+            history_violation=np.array(hist_v),
+            reinitialised=reinitialised,
+        )

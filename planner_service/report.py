@@ -1,0 +1,197 @@
+"""Human-readable summaries and plots of engagements and convergence runs."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from planner_service.convergence import ConvergenceRun
+    from planner_service.simulate import EngagementResult
+    from swarm_common.scenario import Scenario
+
+
+class PlotUnavailable(RuntimeError):
+    pass
+
+
+def require_matplotlib() -> None:
+    try:
+        import matplotlib  # noqa: F401
+    except ImportError as exc:
+        raise PlotUnavailable(
+            "plotting needs matplotlib: pip install 'swarm-planner[plot]'"
+        ) from exc
+
+
+def engagement_text(s: dict[str, Any]) -> str:
+    strikes = ", ".join(
+        f"{uav} {'-' if t is None else f'{t:.1f} s'}" for uav, t in s["strike_time_s"].items()
+    )
+    v = s["violations"]
+    pt = s["plan_time_ms"]
+    lines = [
+        f"outcome            {s['outcome']}"
+        + (f" (lost: {', '.join(s['lost'])})" if s["lost"] else ""),
+        f"engagement time    {s['engagement_time_s']:.1f} s",
+        f"strikes            {strikes}",
+        "violations         "
+        + ", ".join(f"{k} {v[k]}" for k in ("threat", "separation", "yaw", "boundary")),
+        f"min threat dist    {s['min_threat_distance_km']:.3f} km",
+        f"min separation     {s['min_separation_km']:.3f} km",
+        f"max turn / S_min   {s['max_turn_deg']:.2f} deg",
+        f"cycles             {s['cycles']}",
+        f"plan time          median {pt['median']:.1f} ms, p95 {pt['p95']:.1f} ms, "
+        f"max {pt['max']:.1f} ms",
+    ]
+    return "\n".join(lines)
+
+
+def _num(x: Any) -> str:
+    return "-" if x is None else f"{x:.4f}"
+
+
+def convergence_text(data: dict[str, dict[str, Any]]) -> str:
+    header = ("algo", "seeds", "feasible", "median final", "min", "max", "evals", "1st feasible")
+    rows = [header]
+    for algo, s in data.items():
+        first = s["first_feasible_iteration_median"]
+        rows.append(
+            (
+                algo,
+                str(s["seeds"]),
+                f"{s['feasible_fraction']:.2f}",
+                _num(s["final_cost_median"]),
+                _num(s["final_cost_min"]),
+                _num(s["final_cost_max"]),
+                str(s["evaluations"]),
+                "-" if first is None else f"{first:g}",
+            )
+        )
+    widths = [max(len(r[i]) for r in rows) for i in range(len(header))]
+    return "\n".join("  ".join(c.rjust(w) for c, w in zip(r, widths, strict=True)) for r in rows)
+
+
+def plot_engagement(
+    scenario: Scenario, result: EngagementResult, path: Path
+) -> None:  # pragma: no cover - drawing
+    """The engagement as the paper's Figures 5-6: tracks, threat circles, strikes, in 4 panels."""
+    require_matplotlib()
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    end = result.verdict.engagement_time_s
+    moments = [end * f for f in (0.0, 1 / 3, 2 / 3, 1.0)]
+    fig, axes = plt.subplots(2, 2, figsize=(11, 11))
+    half = scenario.area_half_width_km
+    own_ids = {o.id for o in scenario.own}
+    colours = plt.get_cmap("tab10")
+    for ax, t in zip(axes.ravel(), moments, strict=True):
+        ax.set_xlim(-half, half)
+        ax.set_ylim(-half, half)
+        ax.set_aspect("equal")
+        ax.set_title(f"t = {t:.1f} s")
+        ax.grid(alpha=0.3)
+        for i, (aid, track) in enumerate(result.tracks.items()):
+            pts = [(x, y) for (tt, x, y) in track if tt <= t + 1e-9]
+            if not pts:
+                continue
+            xs, ys = zip(*pts, strict=True)
+            own = aid in own_ids
+            ax.plot(xs, ys, "-" if own else "--", color=colours(i % 10), lw=1.5 if own else 1.0)
+            ax.plot(xs[-1], ys[-1], "^" if own else "s", color=colours(i % 10), ms=7)
+            ax.annotate(
+                aid, (xs[-1], ys[-1]), fontsize=7, xytext=(3, 3), textcoords="offset points"
+            )
+            if not own and _alive_at(result, aid, t):
+                ax.add_patch(
+                    plt.Circle(
+                        (xs[-1], ys[-1]),
+                        scenario.rules.threat_radius_km,
+                        fill=False,
+                        color=colours(i % 10),
+                        alpha=0.5,
+                    )
+                )
+        plan = _plan_at(result, t)
+        if plan is not None:
+            for up in plan.plans:
+                xs, ys = zip(*up.waypoints, strict=True)
+                start = result.tracks[up.id]
+                x0, y0 = next(
+                    ((x, y) for (tt, x, y) in start if tt >= plan.t_s - 1e-9), start[-1][1:]
+                )
+                ax.plot([x0, *xs], [y0, *ys], ":", color="k", lw=0.8)
+        for uav, ts in result.verdict.strike_time_s.items():
+            if ts is not None and ts <= t + 1e-9:
+                x, y = _position_at(result.tracks[uav], ts)
+                ax.plot(x, y, "*", color="red", ms=14)
+    fig.suptitle(
+        f"{scenario.name}: {result.verdict.outcome} at {end:.1f} s "
+        f"(dotted: plan in force; circles: threat radius {scenario.rules.threat_radius_km:g} km)"
+    )
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _alive_at(result: EngagementResult, enemy_id: str, t: float) -> bool:
+    for uav, ts in result.verdict.strike_time_s.items():
+        del uav
+        if ts is not None and ts <= t and _struck(result, enemy_id, ts):
+            return False
+    return True
+
+
+def _struck(result: EngagementResult, enemy_id: str, ts: float) -> bool:
+    track = result.tracks[enemy_id]
+    later = [p for p in track if p[0] > ts + 0.15]
+    return bool(later) and all(math.isclose(p[1], later[0][1]) for p in later)
+
+
+def _plan_at(result: EngagementResult, t: float) -> Any:
+    best = None
+    for plan in result.plans:
+        if plan.t_s <= t + 1e-9:
+            best = plan
+    return best
+
+
+def _position_at(track: list[tuple[float, float, float]], t: float) -> tuple[float, float]:
+    for tt, x, y in track:
+        if tt >= t - 1e-9:
+            return x, y
+    return track[-1][1], track[-1][2]
+
+
+def plot_convergence(
+    runs: dict[str, ConvergenceRun], path: Path
+) -> None:  # pragma: no cover - drawing
+    """Figure 7: median best cost per iteration, 10-90 % band, feasible iterations only."""
+    require_matplotlib()
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    fig, ax = plt.subplots(figsize=(8, 5))
+    for algo, run in runs.items():
+        costs = run.costs
+        with np.errstate(all="ignore"):
+            med = np.nanmedian(costs, axis=0)
+            lo, hi = np.nanpercentile(costs, 10, axis=0), np.nanpercentile(costs, 90, axis=0)
+        it = np.arange(costs.shape[1])
+        ax.plot(it, med, label=f"{algo.upper()} median ({len(run.results)} seeds)")
+        ax.fill_between(it, lo, hi, alpha=0.2)
+    ax.set_xlabel("iteration")
+    ax.set_ylabel("best cost F (eq. 9), feasible runs")
+    ax.set_title("t = 0 subproblem: FA vs improved FA")
+    ax.legend()
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

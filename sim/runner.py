@@ -1,0 +1,194 @@
+"""The SITL run: the world and referee on a paced clock, the MAVLink vehicles on UDP links.
+
+Every tick (0.1 s of sim time) is: ``world.step`` then ``referee.judge`` (exactly as the offline
+runner drives them), then the truth log, then the streams. Ticks are paced by absolute wall-clock
+deadlines ``start + k * TICK_S / speed``, so the sim never drifts; if the machine falls behind, the
+late ticks run back to back until the schedule is caught up.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from sim.enemies import EnemyFeed, EnemyReporter
+from sim.link import Faults, LinkSet, OutAddress, Route, UdpLink
+from sim.mission_server import MissionResult
+from sim.profiles import Profile
+from sim.referee import Referee
+from sim.truth import TruthLog
+from sim.vehicle import Vehicle
+from sim.world import TICK_S, Event, World
+from swarm_common.mavlink import Message
+from swarm_common.scenario import Scenario
+
+log = logging.getLogger(__name__)
+
+PROTOCOL_POLL_S = 0.02
+"""Wall-clock period of the mission-protocol timers (retries are 250 ms and up)."""
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    scenario: Scenario
+    outs: tuple[OutAddress, ...]
+    profile: Profile
+    speed: float = 1.0
+    enemy_feed: EnemyFeed = EnemyFeed.BOTH
+    truth_path: Path | None = None
+    seed: int = 0
+    duration_s: float | None = None
+    faults: Faults = field(default_factory=Faults)
+
+
+@dataclass(frozen=True)
+class LinkInfo:
+    out: str
+    local: str
+    local_port: int
+
+
+class Sim:
+    def __init__(self, config: SimConfig) -> None:
+        self.config = config
+        s = config.scenario
+        self.world = World(s, config.seed)
+        self.referee = Referee(self.world)
+        self.links = LinkSet(
+            [
+                UdpLink(i, out, config.faults, config.seed, self._on_message)
+                for i, out in enumerate(config.outs)
+            ]
+        )
+        self.truth = TruthLog(config.truth_path) if config.truth_path is not None else None
+        epoch = time.time()
+        self.vehicles = [
+            Vehicle(
+                uav,
+                spec,
+                s,
+                config.profile,
+                self.links,
+                time.monotonic,
+                epoch,
+                self._on_mission_result,
+            )
+            for uav, spec in zip(self.world.own, s.own, strict=True)
+        ]
+        self._by_sysid = {v.sysid: v for v in self.vehicles}
+        self._by_id = {v.uav.id: v for v in self.vehicles}
+        self.enemies = EnemyReporter(self.world.enemies, s, config.enemy_feed, self.links)
+        self.tick = 0
+
+    async def start(self) -> list[LinkInfo]:
+        infos = []
+        for link in self.links.links:
+            host, port = await link.open()
+            infos.append(LinkInfo(str(link.out), f"udp:{host}:{port}", port))
+        if self.truth is not None:
+            self.truth.scenario(self.config.scenario)
+            self.truth.state(self.world.t, self.world.aircraft)
+        return infos
+
+    async def run(self, stop: asyncio.Event) -> None:
+        """Tick until ``stop`` is set or ``duration_s`` of sim time have passed."""
+        poller = asyncio.create_task(self._poll_protocol(stop))
+        try:
+            await self._pace(stop)
+        finally:
+            poller.cancel()
+            await asyncio.gather(poller, return_exceptions=True)
+
+    async def _pace(self, stop: asyncio.Event) -> None:
+        loop = asyncio.get_running_loop()
+        period = TICK_S / self.config.speed
+        start = loop.time()
+        duration = self.config.duration_s
+        while not stop.is_set():
+            if duration is not None and self.world.t + 1e-9 >= duration:
+                return
+            deadline = start + (self.tick + 1) * period
+            await asyncio.sleep(max(0.0, deadline - loop.time()))
+            if stop.is_set():
+                return
+            self.step()
+
+    async def _poll_protocol(self, stop: asyncio.Event) -> None:
+        while not stop.is_set():
+            for v in self.vehicles:
+                v.missions.poll()
+            await asyncio.sleep(PROTOCOL_POLL_S)
+
+    def step(self) -> None:
+        """One tick: step, judge, log the truth, send the streams."""
+        self.tick += 1
+        events = self.world.step(TICK_S)
+        events += self.referee.judge()
+        for e in events:
+            self._on_event(e)
+        t = self.world.t
+        if self.truth is not None:
+            self.truth.state(t, self.world.aircraft)
+        for v in self.vehicles:
+            v.on_tick(self.tick, t)
+        self.enemies.on_tick(self.tick, t)
+
+    def _on_event(self, e: Event) -> None:
+        if e.kind == "reached":
+            seq = e.detail["seq"]
+            assert isinstance(seq, int)
+            self._by_id[e.id].on_reached(seq)
+            return
+        if e.kind == "lost":
+            self._by_id[e.id].shoot_down()
+        log.info("t=%.1f %s %s %s", e.t, e.kind, e.id, e.detail)
+        if self.truth is not None:
+            self.truth.event(e.t, e.kind, e.id or None, **e.detail)
+
+    def _on_mission_result(self, uav_id: str, r: MissionResult) -> None:
+        kind = "mission_accepted" if r.accepted else "mission_rejected"
+        log.info(
+            "t=%.1f %s %s: %d items from %d/%d (%s)",
+            self.world.t,
+            kind,
+            uav_id,
+            r.count,
+            r.partner_sysid,
+            r.partner_compid,
+            r.result,
+        )
+        if self.truth is not None:
+            self.truth.event(
+                self.world.t,
+                kind,
+                uav_id,
+                count=r.count,
+                result=r.result,
+                partner_sysid=r.partner_sysid,
+                partner_compid=r.partner_compid,
+            )
+
+    def _on_message(self, msg: Message, route: Route) -> None:
+        target = getattr(msg, "target_system", None)
+        if target is None:
+            return  # HEARTBEATs and streams of the clients: nothing to answer
+        if target == 0:
+            for v in self.vehicles:
+                v.handle(msg, route)
+        else:
+            vehicle = self._by_sysid.get(int(target))
+            if vehicle is not None:
+                vehicle.handle(msg, route)
+
+    def malformed_datagrams(self) -> int:
+        return sum(link.stats.malformed for link in self.links.links)
+
+    def close(self) -> None:
+        """Close the sockets and the truth log; call it before the event loop ends."""
+        self.links.close()
+        if self.truth is not None:
+            self.truth.close()
+            self.truth = None

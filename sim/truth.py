@@ -1,0 +1,67 @@
+"""Ground-truth log: JSON lines, one record per line, flushed as it goes.
+
+Records (issue 3): first ``scenario`` (the rules and who is who), then ``state`` at every world tick
+(10 per sim second: position and paper-convention heading of every aircraft), and ``event`` records
+(strike, lost, mission_accepted, mission_rejected, end). An engagement is judged from this file,
+never from the planner's belief.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Sequence
+from pathlib import Path
+from typing import IO
+
+from sim.world import Aircraft, wrap_pi
+from swarm_common.scenario import Scenario
+
+
+class TruthLog:
+    def __init__(self, path: str | Path) -> None:
+        self._file: IO[str] = open(path, "w", encoding="utf-8")  # noqa: SIM115 - closed in close()
+
+    def _write(self, record: dict[str, object]) -> None:
+        self._file.write(json.dumps(record, separators=(",", ":")) + "\n")
+        self._file.flush()
+
+    def scenario(self, s: Scenario) -> None:
+        r = s.rules
+        self._write(
+            {
+                "type": "scenario",
+                "threat_radius_km": r.threat_radius_km,
+                "enemy_missile_range_km": r.enemy_missile_range_km,
+                "strike_range_km": r.strike_range_km,
+                "min_separation_km": r.min_separation_km,
+                "area_half_width_km": s.area_half_width_km,
+                "own": [{"id": o.id, "sysid": o.sysid, "target": o.target} for o in s.own],
+                "enemies": [{"id": e.id, "sysid": e.sysid} for e in s.enemies],
+            }
+        )
+
+    def state(self, t: float, aircraft: Sequence[Aircraft]) -> None:
+        self._write(
+            {
+                "type": "state",
+                "t": round(t, 3),
+                "aircraft": [
+                    {
+                        "id": a.id,
+                        "side": a.side,
+                        "x_km": round(a.x_km, 6),
+                        "y_km": round(a.y_km, 6),
+                        "heading_deg": round(math.degrees(wrap_pi(a.heading_rad)), 4),
+                        "alive": a.alive,
+                    }
+                    for a in aircraft
+                ],
+            }
+        )
+
+    def event(self, t: float, event: str, id: str | None, **detail: object) -> None:
+        self._write({"type": "event", "t": round(t, 3), "event": event, "id": id, **detail})
+
+    def close(self) -> None:
+        self._file.close()

@@ -1,0 +1,296 @@
+"""Scenario: the engagement of the paper's Table 1 and its constants, as typed data.
+
+Shared by the planner, the offline runner and the SITL; it holds no behaviour beyond validation.
+Frame: local ENU in km with the origin at the centre of the mission area (x east, y north).
+Headings are the paper's: degrees counter-clockwise from +x.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from swarm_common.yamlfields import ConfigError, Fields, load_yaml_mapping
+
+ALGORITHMS = ("ifa", "fa")
+SEPARATION_MODES = ("time_sync", "same_index")
+THREAT_MODELS = ("static", "constant_velocity")
+TARGET_MODELS = ("current", "intercept")
+PRECISIONS = ("float32", "float64")
+
+
+@dataclass(frozen=True)
+class GeoOrigin:
+    """WGS84 point that the local frame's (0, 0) sits on."""
+
+    lat_deg: float
+    lon_deg: float
+    alt_m: float
+
+
+@dataclass(frozen=True)
+class OwnSpec:
+    id: str
+    sysid: int
+    x_km: float
+    y_km: float
+    heading_deg: float
+    target: str
+
+
+@dataclass(frozen=True)
+class EnemySpec:
+    id: str
+    sysid: int
+    icao: int
+    callsign: str
+    x_km: float
+    y_km: float
+    heading_deg: float
+
+
+@dataclass(frozen=True)
+class Rules:
+    """Constraint limits (eq. 1-6) and the referee's radii (DESIGN.md decisions 1-2)."""
+
+    max_yaw_deg: float = 30.0
+    min_segment_km: float = 0.5
+    threat_radius_km: float = 3.0
+    enemy_missile_range_km: float = 2.0
+    strike_range_km: float = 3.0
+    min_separation_km: float = 1.0
+
+
+@dataclass(frozen=True)
+class PlannerParams:
+    """Table 2 plus the decisions DESIGN.md leaves to us; units are in the names."""
+
+    algorithm: str = "ifa"
+    waypoints: int = 4  # m
+    dt_s: float = 1.0  # the RHC control horizon Δt
+    population: int = 100  # n
+    iterations: int = 100  # t_max
+    gamma: float = 1.0  # on distances normalised to [0, 2], see firefly.py
+    beta0: float = 1.0
+    alpha: float = 0.05  # random step (eq. 15) as a fraction of the offset bound
+    alpha_damping: float = 0.97  # alpha_k = alpha * damping**k
+    subgroup_fraction: float = 0.2  # C
+    d_near_m: float = 10.0  # RMS waypoint distance between two plans, metres
+    offset_bound_km: float = 10.0  # |y'_k| <= bound
+    weights: tuple[float, float, float, float] = (0.2, 0.2, 0.3, 0.3)
+    separation: str = "time_sync"
+    separation_lookahead_s: float = 30.0
+    threat_model: str = "constant_velocity"
+    target_model: str = "intercept"  # "current" = the paper's T(t_k)
+    max_lead_s: float = 120.0
+    constrain_initial_turn: bool = True
+    warm_start: bool = True
+    precision: str = "float32"  # of the cost's hot path; float64 for reference runs
+
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str
+    area_half_width_km: float
+    speed_mps: float
+    enemy_speed_mps: float
+    course_change_s: float
+    altitude_m: float
+    max_time_s: float
+    turn_rate_dps: float
+    origin: GeoOrigin
+    rules: Rules
+    own: tuple[OwnSpec, ...]
+    enemies: tuple[EnemySpec, ...]
+    planner: PlannerParams = field(default_factory=PlannerParams)
+    source: str = ""
+
+    def enemy_index(self, enemy_id: str) -> int:
+        for i, e in enumerate(self.enemies):
+            if e.id == enemy_id:
+                return i
+        raise KeyError(enemy_id)
+
+    @property
+    def target_indices(self) -> tuple[int, ...]:
+        return tuple(self.enemy_index(o.target) for o in self.own)
+
+
+def default_turn_rate_dps(rules: Rules, speed_mps: float) -> float:
+    """Turn rate at which a turn of Δφ_max takes exactly one minimum segment S_min.
+
+    30 deg per 500 m at 200 m/s gives 30 / (500 / 200) = 12 deg/s, so a vehicle flying it can
+    never exceed eq. 1 over any S_min of flown track.
+    """
+    return rules.max_yaw_deg * speed_mps / (rules.min_segment_km * 1000.0)
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read and validate a scenario YAML; errors name the file, the key and the reason."""
+    f = Fields(load_yaml_mapping(path), path)
+    half = f.number("area_half_width_km", lo=0.0, lo_open=True, hi=1000.0)
+    speed = f.number("speed_mps", lo=0.0, lo_open=True, hi=2000.0)
+    rules = _read_rules(f.section("rules", required=False))
+    origin = _read_origin(f.section("origin"))
+    own = tuple(_read_own(s, half) for s in f.sections("own"))
+    enemies = tuple(_read_enemy(s, half) for s in f.sections("enemies"))
+    planner = _read_planner(f.section("planner", required=False))
+    patrol = f.section("enemy_patrol", required=False)
+    enemy_speed = patrol.number("speed_mps", speed, lo=0.0, hi=2000.0)
+    course_change = patrol.number("course_change_s", 50.0, lo=0.0, lo_open=True)
+    patrol.reject_unknown()
+    scenario = Scenario(
+        name=f.string("name", Path(path).stem),
+        area_half_width_km=half,
+        speed_mps=speed,
+        enemy_speed_mps=enemy_speed,
+        course_change_s=course_change,
+        altitude_m=f.number("altitude_m", 1000.0, lo=0.0, hi=20000.0),
+        max_time_s=f.number("max_time_s", 300.0, lo=0.0, lo_open=True),
+        turn_rate_dps=f.number(
+            "turn_rate_dps", default_turn_rate_dps(rules, speed), lo=0.0, lo_open=True, hi=360.0
+        ),
+        origin=origin,
+        rules=rules,
+        own=own,
+        enemies=enemies,
+        planner=planner,
+        source=str(path),
+    )
+    f.reject_unknown()
+    _check_identities(scenario, path)
+    return scenario
+
+
+def _read_rules(f: Fields) -> Rules:
+    d = Rules()
+    rules = Rules(
+        max_yaw_deg=f.number("max_yaw_deg", d.max_yaw_deg, lo=0.0, lo_open=True, hi=180.0),
+        min_segment_km=f.number("min_segment_km", d.min_segment_km, lo=0.0),
+        threat_radius_km=f.number("threat_radius_km", d.threat_radius_km, lo=0.0),
+        enemy_missile_range_km=f.number("enemy_missile_range_km", d.enemy_missile_range_km, lo=0.0),
+        strike_range_km=f.number("strike_range_km", d.strike_range_km, lo=0.0, lo_open=True),
+        min_separation_km=f.number("min_separation_km", d.min_separation_km, lo=0.0),
+    )
+    f.reject_unknown()
+    return rules
+
+
+def _read_origin(f: Fields) -> GeoOrigin:
+    origin = GeoOrigin(
+        lat_deg=f.number("lat_deg", lo=-89.0, hi=89.0),
+        lon_deg=f.number("lon_deg", lo=-180.0, hi=180.0),
+        alt_m=f.number("alt_m", 0.0, lo=-500.0, hi=10000.0),
+    )
+    f.reject_unknown()
+    return origin
+
+
+def _read_position(f: Fields, half: float) -> tuple[float, float, float]:
+    x = f.number("x_km", lo=-half, hi=half)
+    y = f.number("y_km", lo=-half, hi=half)
+    heading = f.number("heading_deg", lo=-360.0, hi=360.0)
+    return x, y, heading
+
+
+def _read_own(f: Fields, half: float) -> OwnSpec:
+    x, y, h = _read_position(f, half)
+    spec = OwnSpec(
+        id=f.string("id"),
+        sysid=f.integer("sysid", lo=1, hi=255),
+        x_km=x,
+        y_km=y,
+        heading_deg=h,
+        target=f.string("target"),
+    )
+    f.reject_unknown()
+    return spec
+
+
+def _read_enemy(f: Fields, half: float) -> EnemySpec:
+    x, y, h = _read_position(f, half)
+    enemy_id = f.string("id")
+    spec = EnemySpec(
+        id=enemy_id,
+        sysid=f.integer("sysid", lo=1, hi=255),
+        icao=f.integer("icao", lo=1, hi=0xFFFFFF),
+        callsign=f.string("callsign", enemy_id[:8]),
+        x_km=x,
+        y_km=y,
+        heading_deg=h,
+    )
+    if len(spec.callsign) > 8:
+        raise f.error("callsign", "must be at most 8 characters (ADSB_VEHICLE.callsign)")
+    f.reject_unknown()
+    return spec
+
+
+def _read_planner(f: Fields) -> PlannerParams:
+    d = PlannerParams()
+    weights = d.weights
+    if f.has("weights"):
+        raw = f._raw("weights", d.weights)
+        if (
+            not isinstance(raw, list | tuple)
+            or len(raw) != 4
+            or not all(isinstance(w, int | float) and not isinstance(w, bool) for w in raw)
+            or any(w < 0 or not math.isfinite(w) for w in raw)
+        ):
+            raise f.error("weights", "must be a list of four non-negative numbers (eq. 9)")
+        weights = (float(raw[0]), float(raw[1]), float(raw[2]), float(raw[3]))
+    params = PlannerParams(
+        algorithm=f.string("algorithm", d.algorithm, choices=ALGORITHMS),
+        waypoints=f.integer("waypoints", d.waypoints, lo=1, hi=32),
+        dt_s=f.number("dt_s", d.dt_s, lo=0.0, lo_open=True, hi=60.0),
+        population=f.integer("population", d.population, lo=2, hi=10000),
+        iterations=f.integer("iterations", d.iterations, lo=1, hi=100000),
+        gamma=f.number("gamma", d.gamma, lo=0.0),
+        beta0=f.number("beta0", d.beta0, lo=0.0, hi=1.0),
+        alpha=f.number("alpha", d.alpha, lo=0.0, hi=1.0),
+        alpha_damping=f.number("alpha_damping", d.alpha_damping, lo=0.0, lo_open=True, hi=1.0),
+        subgroup_fraction=f.number("subgroup_fraction", d.subgroup_fraction, lo=0.0, hi=1.0),
+        d_near_m=f.number("d_near_m", d.d_near_m, lo=0.0),
+        offset_bound_km=f.number("offset_bound_km", d.offset_bound_km, lo=0.0, lo_open=True),
+        weights=weights,
+        separation=f.string("separation", d.separation, choices=SEPARATION_MODES),
+        separation_lookahead_s=f.number(
+            "separation_lookahead_s", d.separation_lookahead_s, lo=0.0, lo_open=True
+        ),
+        threat_model=f.string("threat_model", d.threat_model, choices=THREAT_MODELS),
+        target_model=f.string("target_model", d.target_model, choices=TARGET_MODELS),
+        max_lead_s=f.number("max_lead_s", d.max_lead_s, lo=0.0),
+        constrain_initial_turn=f.boolean("constrain_initial_turn", d.constrain_initial_turn),
+        warm_start=f.boolean("warm_start", d.warm_start),
+        precision=f.string("precision", d.precision, choices=PRECISIONS),
+    )
+    f.reject_unknown()
+    return params
+
+
+def _check_identities(s: Scenario, path: str | Path) -> None:
+    seen: dict[str, str] = {}
+    sysids: dict[int, str] = {}
+    groups: tuple[tuple[str, tuple[OwnSpec | EnemySpec, ...]], ...] = (
+        ("own", s.own),
+        ("enemies", s.enemies),
+    )
+    for group, items in groups:
+        for i, item in enumerate(items):
+            key = f"{group}[{i}]"
+            if item.id in seen:
+                raise ConfigError(path, f"{key}.id", f"duplicate id {item.id!r}")
+            if item.sysid in sysids:
+                raise ConfigError(
+                    path, f"{key}.sysid", f"sysid {item.sysid} already used by {sysids[item.sysid]}"
+                )
+            seen[item.id] = key
+            sysids[item.sysid] = item.id
+    enemy_ids = {e.id for e in s.enemies}
+    targets: set[str] = set()
+    for i, o in enumerate(s.own):
+        if o.target not in enemy_ids:
+            raise ConfigError(path, f"own[{i}].target", f"no enemy has id {o.target!r}")
+        if o.target in targets:
+            raise ConfigError(path, f"own[{i}].target", f"{o.target!r} is assigned twice")
+        targets.add(o.target)
