@@ -5,8 +5,11 @@ position T(t_k), all optimised together (the swarm couples through eq. 6). The U
 first Δt of it; at t_k+1 the problem is posed again from the new positions.
 
 Termination (DESIGN.md decision 9): a UAV is done when its target is within strike range or no
-longer alive; the engagement ends when every UAV is done. Done and silent UAVs are not planned
-for, but planned UAVs keep their separation from them (they fly straight on, as far as we know).
+longer alive; the engagement ends when every UAV is done. A done UAV is planned toward a
+holding point away from the live enemies (``holding.py``) under the same constraints as every
+other path: flying straight on after its strike would take it out of the area, and flying home
+would take it across enemies still fighting. Silent UAVs are not planned for, but planned UAVs
+keep their separation from them (they fly straight on, as far as we know).
 """
 
 from __future__ import annotations
@@ -32,6 +35,7 @@ from planner_service.planning.firefly import (
     Objective,
     OptimResult,
 )
+from planner_service.planning.holding import holding_point
 from planner_service.planning.intercept import aim_point
 from planner_service.planning.snapshot import OwnState, Snapshot
 from swarm_common.scenario import PlannerParams, Rules
@@ -106,7 +110,7 @@ def build_problem(
         heading_rad=np.array([u.heading_rad for u in planned]),
         threat_pos=threat_pos,
         threat_vel=threat_vel,
-        threat_radius_km=np.full(len(live), rules.threat_radius_km),
+        threat_radius_km=np.full(len(live), rules.threat_radius_km + params.threat_margin_km),
         threat_mask=mask.reshape(len(planned), len(live)),
         limits=Limits(
             max_yaw_rad=math.radians(rules.max_yaw_deg),
@@ -134,6 +138,15 @@ def aim_for(
     area_half_width_km: float,
 ) -> tuple[float, float]:
     """The path's end point T for this UAV: its target now, or the intercept point."""
+    if is_done(uav, snapshot, rules):
+        return holding_point(
+            (uav.x_km, uav.y_km),
+            uav.heading_rad,
+            snapshot.enemies,
+            speed_kmps,
+            params.holding_radius_km,
+            area_half_width_km - params.holding_margin_km,
+        )
     target = snapshot.enemy(uav.target)
     if target is None:
         raise ValueError(f"{uav.id}: target {uav.target!r} is not in the snapshot")
@@ -145,7 +158,7 @@ def aim_for(
         (target.vx_kmps, target.vy_kmps),
         speed_kmps,
         rules.strike_range_km,
-        area_half_width_km,
+        area_half_width_km - params.aim_margin_km,
         params.max_lead_s,
     )
 
@@ -190,7 +203,10 @@ class RhcPlanner:
         self._previous: dict[str, FloatArray] = {}
 
     def planned_uavs(self, snapshot: Snapshot) -> list[OwnState]:
-        return [u for u in snapshot.own if u.heard and not is_done(u, snapshot, self.rules)]
+        return [u for u in snapshot.own if u.heard and self._needs_plan(u, snapshot)]
+
+    def _needs_plan(self, uav: OwnState, snapshot: Snapshot) -> bool:
+        return self.params.hold_when_done or not is_done(uav, snapshot, self.rules)
 
     def engagement_complete(self, snapshot: Snapshot) -> bool:
         return all(is_done(u, snapshot, self.rules) for u in snapshot.own)

@@ -14,12 +14,12 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).parent))
 
-from mavgcs import Gcs  # noqa: E402
+from mavgcs import Gcs
 
-from sim.link import Faults, OutAddress  # noqa: E402
-from sim.profiles import PROFILES  # noqa: E402
-from sim.runner import Sim, SimConfig  # noqa: E402
-from swarm_common.scenario import Scenario, load_scenario  # noqa: E402
+from sim.link import Faults, OutAddress
+from sim.profiles import PROFILES
+from sim.runner import Sim, SimConfig
+from swarm_common.scenario import Scenario, load_scenario
 
 ROOT = Path(__file__).resolve().parents[2]
 PAPER = ROOT / "config" / "scenario-paper.yaml"

@@ -131,10 +131,7 @@ class Gcs(asyncio.DatagramProtocol):
                 continue
             tries = 0
             if m.get_type() == "MISSION_ACK":
-                if (
-                    m.type == mavlink2.MAV_MISSION_INVALID_SEQUENCE
-                    and ignore_invalid_sequence
-                ):
+                if m.type == mavlink2.MAV_MISSION_INVALID_SEQUENCE and ignore_invalid_sequence:
                     continue  # ArduPilot: not terminal
                 return int(m.type)
             got_request = True

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 from dataclasses import replace
@@ -50,14 +51,18 @@ async def test_reaches_waypoints_within_turn_limit(paper: Scenario, tmp_path: Pa
         assert sim.world.t > t_end
         assert sim.world.own[0].heading_rad == end_heading  # holds its course after the last item
     track = [
-        a for r in records(truth) if r["type"] == "state" for a in r["aircraft"] if a["id"] == "UAV0"
+        a
+        for r in records(truth)
+        if r["type"] == "state"
+        for a in r["aircraft"]
+        if a["id"] == "UAV0"
     ]
     for x, y in targets:
         closest = min(math.hypot(a["x_km"] - x, a["y_km"] - y) for a in track)
         assert closest <= 0.1 + 0.02  # acceptance radius, plus one tick of travel
     max_step = max(
         abs((b["heading_deg"] - a["heading_deg"] + 180) % 360 - 180)
-        for a, b in zip(track, track[1:], strict=False)
+        for a, b in itertools.pairwise(track)
     )
     assert max_step <= s.turn_rate_dps * 0.1 + 1e-6  # 12 deg/s, one 0.1 s tick
     assert max_step > 0.5 * s.turn_rate_dps * 0.1  # it did turn at the limit
@@ -80,7 +85,7 @@ async def test_streams_in_sim_time_and_positions_match_truth(
             else:
                 positions.append(m)
     times = [p.time_boot_ms for p in positions]
-    assert all(b - a == 100 for a, b in zip(times, times[1:], strict=False))  # 10 Hz sim time
+    assert all(b - a == 100 for a, b in itertools.pairwise(times))  # 10 Hz sim time
     assert heartbeats in (2, 3, 4)  # 1 Hz over 3 sim seconds
     first = positions[0]
     assert first.hdg == 4500  # paper heading 45 deg ccw from east = compass 45 deg
@@ -149,7 +154,7 @@ async def test_strike_then_end(paper: Scenario, tmp_path: Path) -> None:
 async def test_lost_then_end(paper: Scenario, tmp_path: Path) -> None:
     s = duel(paper, target_x=9.5, threat_x=4.0)  # threat within 2 km after ~5 s
     truth = tmp_path / "truth.jsonl"
-    async with running_sim(s, "spec", speed=20, truth_path=truth) as (sim, gcs):
+    async with running_sim(s, "spec", speed=20, truth_path=truth) as (_sim, gcs):
         hb = await gcs.expect(
             "HEARTBEAT", lambda m: m.system_status == mavlink2.MAV_STATE_FLIGHT_TERMINATION,
             timeout=5, src=UAV,

@@ -10,7 +10,6 @@ import asyncio
 import json
 import math
 import socket
-import subprocess
 import sys
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
@@ -54,8 +53,21 @@ async def uav_sim(profile: str, port: int, truth: Path) -> AsyncIterator[None]:
 
 def items(lat0: float) -> list[MissionItem]:
     return [
-        MissionItem(i, 6, 16, int(i == 0), 1, 0.0, 0.0, 0.0, 0.0,
-                    round((lat0 + 0.01 * i) * 1e7), 85500000, 1000.0, 0)  # fmt: skip
+        MissionItem(
+            i,
+            6,
+            16,
+            int(i == 0),
+            1,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            round((lat0 + 0.01 * i) * 1e7),
+            85500000,
+            1000.0,
+            0,
+        )
         for i in range(4)
     ]
 
@@ -104,3 +116,72 @@ async def _matches_truth(pos: object, uav_id: str, truth: Path) -> None:
     ]  # fmt: skip
     err_m = min(1000 * math.hypot(p.x_km - a["x_km"], p.y_km - a["y_km"]) for a in track)
     assert err_m < 1.0
+
+
+WPL = """QGC WPL 110
+0\t1\t0\t16\t0\t0\t0\t0\t47.397742\t8.545594\t488.0\t1
+1\t0\t3\t16\t0\t0\t0\t0\t47.40\t8.55\t1000.0\t1
+2\t0\t3\t16\t0\t0\t0\t0\t47.41\t8.55\t1000.0\t1
+3\t0\t3\t16\t0\t0\t0\t0\t47.42\t8.55\t1000.0\t1
+"""
+
+
+class MavProxy:
+    """mavproxy.py driven through its console (stdin), its answers read from stdout."""
+
+    def __init__(self, proc: asyncio.subprocess.Process) -> None:
+        self.proc = proc
+        self.seen: list[str] = []
+
+    async def command(self, text: str) -> None:
+        assert self.proc.stdin is not None
+        self.proc.stdin.write(text.encode() + b"\n")
+        await self.proc.stdin.drain()
+
+    async def wait_for(self, needle: str, timeout: float = 10.0) -> str:
+        assert self.proc.stdout is not None
+        async with asyncio.timeout(timeout):
+            while True:
+                line = (await self.proc.stdout.readline()).decode(errors="replace")
+                if not line:
+                    raise EOFError(f"mavproxy exited; last lines: {self.seen[-10:]}")
+                self.seen.append(line.rstrip())
+                if needle in line:
+                    return line
+
+
+@pytest.mark.parametrize("profile", ["spec", "px4", "ardupilot"])
+async def test_mavproxy_wp_list_set_clear(profile: str, tmp_path: Path) -> None:
+    pytest.importorskip("MAVProxy")
+    port = free_udp_port()
+    wpl = tmp_path / "mission.txt"
+    wpl.write_text(WPL)
+    async with uav_sim(profile, port, tmp_path / "truth.jsonl"):
+        proc = await asyncio.create_subprocess_exec(
+            sys.executable, "-m", "MAVProxy.mavproxy", f"--master=udpin:127.0.0.1:{port}",
+            "--target-system=2", "--target-component=1", "--source-system=250",
+            f"--state-basedir={tmp_path}", stdin=asyncio.subprocess.PIPE,
+            stdout=asyncio.subprocess.PIPE, stderr=asyncio.subprocess.STDOUT,
+        )  # fmt: skip
+        mp = MavProxy(proc)
+        try:
+            await mp.wait_for("ARMED", 20)
+            await mp.command(f"wp load {wpl}")
+            await mp.wait_for("Got MISSION_ACK: TYPE_MISSION: ACCEPTED")
+            await mp.command("wp list")
+            first = await mp.wait_for("Requesting ")
+            assert "Requesting 4 waypoints" in first
+            await mp.wait_for("Saved 4 waypoints")
+            listed = [x for x in mp.seen if x.startswith("16 ")]
+            assert "47.4200000" in listed[-1] or "47.4199999" in listed[-1]
+            await mp.command("wp set 2")
+            ack = await mp.wait_for("DO_SET_MISSION_CURRENT")
+            assert "ACCEPTED" in ack
+            await mp.command("wp clear")
+            await mp.wait_for("Got MISSION_ACK: TYPE_MISSION: ACCEPTED")
+            await mp.command("wp list")
+            remaining = 1 if profile == "ardupilot" else 0  # ArduPilot keeps its home
+            await mp.wait_for(f"Requesting {remaining} waypoints")
+        finally:
+            proc.kill()
+            await proc.wait()

@@ -117,7 +117,7 @@ async def test_abandoned_upload_keeps_old_mission(paper: Scenario, profile: str)
 
 async def test_ardupilot_abandoned_upload_leaves_a_mix(paper: Scenario) -> None:
     """ArduPilot writes in place: a failed upload leaves old and new items mixed."""
-    async with running_sim(paper, "ardupilot") as (sim, gcs):
+    async with running_sim(paper, "ardupilot") as (_sim, gcs):
         assert await gcs.upload(UAV, mission("ardupilot", A)) == mavlink2.MAV_MISSION_ACCEPTED
         new = mission("ardupilot", B)
         gcs.send(mavlink2.MAVLink_mission_count_message(UAV, 1, 5, 0))
@@ -161,7 +161,7 @@ async def test_out_of_sequence_item(paper: Scenario, profile: str) -> None:
             assert ack.type == mavlink2.MAV_MISSION_INVALID_SEQUENCE
             assert sim.vehicles[0].missions.uploading  # not terminal
         else:
-            req = await gcs.expect(kind, lambda m: m.seq == 0, src=UAV)
+            await gcs.expect(kind, lambda m: m.seq == 0, src=UAV)
             waited = time.monotonic() - sent
             if profile == "spec":
                 assert waited < 0.2  # re-requested at once
@@ -180,7 +180,7 @@ async def test_out_of_sequence_item(paper: Scenario, profile: str) -> None:
 @pytest.mark.parametrize("profile", PROFILES)
 async def test_second_uploader_is_denied(paper: Scenario, profile: str) -> None:
     items = mission(profile, A)
-    async with running_sim(paper, profile, speed=5) as (sim, gcs):
+    async with running_sim(paper, profile, speed=5) as (_sim, gcs):
         other = Gcs(sysid=246)
         await other.open()
         try:

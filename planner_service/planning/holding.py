@@ -1,0 +1,71 @@
+"""Where a UAV whose strike is done waits for the others: a safe point near it.
+
+Flying straight on after its strike takes a UAV out of the area, and flying home takes it
+across enemies that are still fighting. Instead it is planned toward the best of K points on a
+circle of radius L around it that lie ``margin`` inside the area, preferring those no more than
+90 deg off its heading (a U-turn takes 15 s at 12 deg/s): the one whose straight leg keeps the
+largest closest approach to every live enemy flying on at constant velocity. Since the point is
+always L ahead and never on the area's edge, a UAV nearing the edge finds no point ahead and
+turns back in good time, flying a racetrack inside the area. The path there is then optimised
+under the same constraints as every other.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+from planner_service.planning.snapshot import EnemyState
+
+DIRECTIONS = 16
+
+
+def holding_point(
+    position: tuple[float, float],
+    heading_rad: float,
+    enemies: Sequence[EnemyState],
+    speed_kmps: float,
+    radius_km: float,
+    half_width_km: float,
+) -> tuple[float, float]:
+    """The candidate point whose leg stays furthest from the live enemies."""
+    live = [e for e in enemies if e.alive]
+    around = [_candidate(position, radius_km, k) for k in range(DIRECTIONS)]
+    inside = [c for c in around if max(abs(c[0]), abs(c[1])) <= half_width_km]
+    ahead = [c for c in inside if _off_heading(position, c, heading_rad) <= math.pi / 2]
+    pool = ahead or inside or [_clamp(c, half_width_km) for c in around]
+    best, best_clearance = position, -math.inf
+    for point in pool:
+        clearance = min((_leg_cpa(position, point, speed_kmps, e) for e in live), default=math.inf)
+        if clearance > best_clearance:
+            best, best_clearance = point, clearance
+    return best
+
+
+def _candidate(position: tuple[float, float], radius: float, k: int) -> tuple[float, float]:
+    angle = 2.0 * math.pi * k / DIRECTIONS
+    return (position[0] + radius * math.cos(angle), position[1] + radius * math.sin(angle))
+
+
+def _clamp(p: tuple[float, float], half: float) -> tuple[float, float]:
+    return (min(max(p[0], -half), half), min(max(p[1], -half), half))
+
+
+def _off_heading(p: tuple[float, float], q: tuple[float, float], heading: float) -> float:
+    bearing = math.atan2(q[1] - p[1], q[0] - p[0])
+    return abs((bearing - heading + math.pi) % (2.0 * math.pi) - math.pi)
+
+
+def _leg_cpa(
+    start: tuple[float, float], end: tuple[float, float], speed: float, e: EnemyState
+) -> float:
+    """Closest approach between the straight leg start -> end flown at ``speed`` and the enemy."""
+    dx, dy = end[0] - start[0], end[1] - start[1]
+    length = math.hypot(dx, dy)
+    duration = length / speed if speed > 0 else 0.0
+    vx = dx / duration - e.vx_kmps if duration > 0 else -e.vx_kmps
+    vy = dy / duration - e.vy_kmps if duration > 0 else -e.vy_kmps
+    rx, ry = start[0] - e.x_km, start[1] - e.y_km
+    vv = vx * vx + vy * vy
+    t = 0.0 if vv == 0 else min(max(-(rx * vx + ry * vy) / vv, 0.0), duration)
+    return math.hypot(rx + vx * t, ry + vy * t)

@@ -1,0 +1,125 @@
+"""Smoke test of bench.planner: every stage runs on tiny budgets and yields finite JSON.
+
+It checks structure and finiteness only, never speed or quality.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from bench import peers
+from bench.layouts import tiled_layout
+from bench.planner import BenchConfig, main, run_benchmark
+from swarm_common.scenario import Scenario
+
+PAPER = Path(__file__).resolve().parents[2] / "config" / "scenario-paper.yaml"
+
+TINY = BenchConfig(
+    seeds=1,
+    peer_seeds=1,
+    niapy_small_population=4,
+    best_population=10,
+    best_iterations=3,
+    best_seeds=1,
+    best_de_population=10,
+    best_de_generations=2,
+    best_polish_evals=40,
+    nvn_sizes=(4, 8),
+    nvn_seeds=1,
+    witness_population=10,
+    witness_iterations=2,
+    params_override={"population": 10, "iterations": 5},
+)
+
+# Fields that are legitimately null when a tiny run finds no feasible plan.
+MAY_BE_NULL = {"median_cost_feasible", "best_cost_feasible", "gap_pct", "cost", "exists"}
+
+
+def numbers(node: Any, path: str = "") -> Iterator[tuple[str, Any]]:
+    """Every leaf of a JSON tree with its path."""
+    if isinstance(node, dict):
+        for k, v in node.items():
+            yield from numbers(v, f"{path}.{k}")
+    elif isinstance(node, list):
+        for i, v in enumerate(node):
+            yield from numbers(v, f"{path}[{i}]")
+    else:
+        yield path, node
+
+
+@pytest.fixture(scope="module")
+def doc() -> dict[str, Any]:
+    return run_benchmark(TINY, str(PAPER), "tiny")
+
+
+def test_structure(doc: dict[str, Any]) -> None:
+    assert set(doc) == {"meta", "problem", "own", "peers", "best_known", "nvn"}
+    assert doc["meta"]["machine"]["cpu_count"] >= 1
+    assert doc["meta"]["machine"]["numpy"] == np.__version__
+    budget = doc["problem"]["evaluations_per_cycle"]
+    assert budget == 10 * (5 + 1)
+    for variant in ("fa", "ifa"):
+        for kind in ("step", "minimize"):
+            run = doc["own"][variant][kind]
+            assert {"median_ms", "p95_ms", "feasible_fraction", "median_cost"} <= set(run)
+            assert run["evaluations"] == budget
+    runs = doc["peers"]["runs"]
+    assert set(runs) == {
+        "niapy_fa_n10",
+        "niapy_fa_n4",
+        "scipy_de_scalar",
+        "scipy_de_vectorized",
+        "pymoo_pso",
+    }
+    for name, run in runs.items():
+        assert run["evaluations"] == budget, name
+        assert run["out_of_bounds_points"] == 0, name
+        assert run["time_ratio_vs_own_ifa"] > 0, name
+    assert doc["best_known"]["method"]
+    assert [r["n_uavs"] for r in doc["nvn"]] == [4, 8]
+
+
+def test_numbers_finite(doc: dict[str, Any]) -> None:
+    json.dumps(doc, allow_nan=False)  # raises on NaN / inf
+    for path, value in numbers(doc):
+        key = path.rsplit(".", 1)[-1]
+        if value is None:
+            assert key in MAY_BE_NULL, path
+        elif isinstance(value, float):
+            assert math.isfinite(value), path
+
+
+def test_best_known_bounds_every_feasible_run(doc: dict[str, Any]) -> None:
+    best = doc["best_known"]["cost"]
+    if best is None:
+        return
+    for path, value in numbers(doc["own"]):
+        if path.endswith("best_cost_feasible") and value is not None:
+            assert value >= best, path
+
+
+def test_penalty_is_deb_consistent() -> None:
+    f = peers.penalised(np.array([5.0, 3.0, 3.0]), np.array([0.0, 0.1, 0.2]))
+    assert f[0] < f[1] < f[2]
+
+
+def test_tiled_layout_is_one_to_one(paper: Scenario) -> None:
+    layout = tiled_layout(16, paper)
+    targets = [u.target for u in layout.snapshot.own]
+    assert len(set(targets)) == 16
+    assert {e.id for e in layout.snapshot.enemies} == set(targets)
+    assert layout.area_half_width_km == 20.0
+    coords = [max(abs(u.x_km), abs(u.y_km)) for u in layout.snapshot.own]
+    assert max(coords) < layout.area_half_width_km
+
+
+def test_cli_rejects_unknown_flag() -> None:
+    with pytest.raises(SystemExit):
+        main(["--no-such-flag"])
