@@ -255,7 +255,7 @@ def peer_stage(
     return out
 
 
-def summarise_peer(runs: Sequence[peers.PeerRun], own_median_s: float, best: float) -> Json:
+def summarise_peer(runs: Sequence[peers.PeerRun], own_median_s: float, best: float | None) -> Json:
     seconds = [r.seconds for r in runs]
     return {
         **time_stats(seconds),
@@ -328,9 +328,15 @@ def pick_best(candidates: Sequence[Json], extra: Sequence[tuple[str, float, floa
     pool = [(c["method"], c["cost"], c["violation"]) for c in candidates] + list(extra)
     feasible = [p for p in pool if p[2] == 0.0]
     if not feasible:
-        return {"cost": None, "method": "no feasible plan found", "candidates": _strip(candidates)}
+        return {
+            "cost": None,
+            "method": "no feasible plan found",
+            "x_km": None,
+            "candidates": _strip(candidates),
+        }
     method, cost, _ = min(feasible, key=lambda p: p[1])
-    return {"cost": cost, "method": method, "candidates": _strip(candidates)}
+    x = next((c["x"] for c in candidates if c["method"] == method), None)
+    return {"cost": cost, "method": method, "x_km": x, "candidates": _strip(candidates)}
 
 
 def _strip(candidates: Sequence[Json]) -> list[Json]:
@@ -408,6 +414,7 @@ def machine_info() -> Json:
         "scipy": scipy.__version__,
         "niapy": niapy.__version__,
         "pymoo": pymoo.__version__,
+        "load_average_1_5_15": list(os.getloadavg()) if hasattr(os, "getloadavg") else None,
     }
 
 
@@ -416,6 +423,7 @@ def run_benchmark(
 ) -> Json:
     """All four stages; returns the JSON document."""
     started = time.perf_counter()
+    machine_at_start = machine_info()
     scenario = load_scenario(scenario_path)
     params = scenario.planner
     if config.params_override:
@@ -454,7 +462,8 @@ def run_benchmark(
             "mode": mode,
             "config": {k: v for k, v in vars(config).items() if k != "params_override"},
             "scenario": scenario_path,
-            "machine": machine_info(),
+            "machine": machine_at_start,
+            "load_average_at_end": machine_info()["load_average_1_5_15"],
             "elapsed_s": round(time.perf_counter() - started, 2),
         },
         "problem": {

@@ -306,3 +306,13 @@ def _check_identities(s: Scenario, path: str | Path) -> None:
         if o.target in targets:
             raise ConfigError(path, f"own[{i}].target", f"{o.target!r} is assigned twice")
         targets.add(o.target)
+
+
+def read_rules(f: Fields) -> Rules:
+    """A ``rules:`` section, validated as in a scenario file (for the service's config)."""
+    return _read_rules(f)
+
+
+def read_planner_params(f: Fields) -> PlannerParams:
+    """A ``planner:`` section, validated as in a scenario file (for the service's config)."""
+    return _read_planner(f)

@@ -2,25 +2,32 @@
 
 The paper ends every path at the target's current position T(t_k), which under RHC is pure
 pursuit. At equal speeds (assumption 2) pure pursuit of a crossing target ends in a tail chase
-that closes slowly or not at all, so by default the planner aims at the intercept point:
-the target's position at the first time τ at which a UAV flying straight at speed V from O can
-be within strike range R of a target moving at constant velocity v from p:
+that closes slowly or not at all, so by default the planner aims at the intercept point: the
+target's predicted position p(τ) at the first time τ at which a UAV flying straight at speed V
+from O can be within strike range R of it:
 
-    |p + v τ - O| = V τ + R
-    (|v|² - V²) τ² + 2 (q·v - V R) τ + (|q|² - R²) = 0,    q = p - O
+    |p(τ) - O| <= V τ + R
 
-(linear in τ when |v| = V). With no root (a faster target running away) it aims at p.
+The target is predicted at constant velocity, reflected at the area's edge as patrols are
+(DESIGN.md decision 10): a target running away at equal speed cannot be caught until it turns,
+and its turn at the edge is the one that can be foreseen. In open space (no reflection before τ)
+the first root solves (|v|² - V²) τ² + 2 (q·v - V R) τ + |q|² - R² = 0 with q = p - O, which
+``intercept_time`` gives in closed form. With no root within the look-ahead it aims at p.
 """
 
 from __future__ import annotations
 
 import math
 
+import numpy as np
+
+SCAN_STEP_S = 0.5
+
 
 def intercept_time(
     q: tuple[float, float], v: tuple[float, float], speed: float, reach: float
 ) -> float | None:
-    """Smallest τ >= 0 solving the equation above, or None when the target cannot be reached."""
+    """Closed-form first τ >= 0 in open space, or None when the target cannot be reached."""
     qq = q[0] * q[0] + q[1] * q[1]
     if qq <= reach * reach:
         return 0.0
@@ -37,6 +44,48 @@ def intercept_time(
     return roots[0] if roots else None
 
 
+def fold(x: np.ndarray | float, half: float) -> np.ndarray:
+    """A coordinate moving freely, reflected into [-half, half] (a triangle wave)."""
+    y = np.mod(np.asarray(x, dtype=float) + half, 4.0 * half)
+    return np.where(y <= 2.0 * half, y, 4.0 * half - y) - half
+
+
+def predicted_position(
+    p: tuple[float, float], v: tuple[float, float], tau: np.ndarray, half: float
+) -> tuple[np.ndarray, np.ndarray]:
+    return fold(p[0] + v[0] * tau, half), fold(p[1] + v[1] * tau, half)
+
+
+def first_reach(
+    origin: tuple[float, float],
+    target: tuple[float, float],
+    target_vel: tuple[float, float],
+    speed: float,
+    reach: float,
+    half_width: float,
+    max_lead_s: float,
+) -> float | None:
+    """First τ in [0, max_lead_s] with |p(τ) - O| <= V τ + R, p reflected at the edge."""
+    tau = np.arange(0.0, max_lead_s + SCAN_STEP_S, SCAN_STEP_S)
+    x, y = predicted_position(target, target_vel, tau, half_width)
+    gap = np.hypot(x - origin[0], y - origin[1]) - speed * tau - reach
+    hits = np.flatnonzero(gap <= 0.0)
+    if hits.size == 0:
+        return None
+    k = int(hits[0])
+    if k == 0:
+        return 0.0
+    lo, hi = float(tau[k - 1]), float(tau[k])
+    for _ in range(30):  # bisection to ~1e-9 s: the root is bracketed and g is continuous
+        mid = 0.5 * (lo + hi)
+        mx, my = predicted_position(target, target_vel, np.array(mid), half_width)
+        if math.hypot(float(mx) - origin[0], float(my) - origin[1]) - speed * mid - reach <= 0:
+            hi = mid
+        else:
+            lo = mid
+    return hi
+
+
 def aim_point(
     origin: tuple[float, float],
     target: tuple[float, float],
@@ -45,13 +94,14 @@ def aim_point(
     reach: float,
     half_width: float,
     max_lead_s: float,
+    aim_half_width: float | None = None,
 ) -> tuple[float, float]:
-    """The intercept point, led by at most ``max_lead_s`` and kept inside the area."""
-    q = (target[0] - origin[0], target[1] - origin[1])
-    tau = intercept_time(q, target_vel, speed, reach)
+    """The intercept point, kept within ``aim_half_width`` of the centre (default: the area)."""
+    inner = half_width if aim_half_width is None else aim_half_width
+    tau = first_reach(origin, target, target_vel, speed, reach, half_width, max_lead_s)
     if tau is None:
-        return target
-    tau = min(tau, max_lead_s)
-    x = target[0] + target_vel[0] * tau
-    y = target[1] + target_vel[1] * tau
-    return (min(max(x, -half_width), half_width), min(max(y, -half_width), half_width))
+        x, y = target
+    else:
+        px, py = predicted_position(target, target_vel, np.array(tau), half_width)
+        x, y = float(px), float(py)
+    return (min(max(x, -inner), inner), min(max(y, -inner), inner))

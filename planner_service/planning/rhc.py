@@ -158,8 +158,9 @@ def aim_for(
         (target.vx_kmps, target.vy_kmps),
         speed_kmps,
         rules.strike_range_km,
-        area_half_width_km - params.aim_margin_km,
+        area_half_width_km,
         params.max_lead_s,
+        aim_half_width=area_half_width_km - params.aim_margin_km,
     )
 
 

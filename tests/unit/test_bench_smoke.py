@@ -39,7 +39,17 @@ TINY = BenchConfig(
 )
 
 # Fields that are legitimately null when a tiny run finds no feasible plan.
-MAY_BE_NULL = {"median_cost_feasible", "best_cost_feasible", "gap_pct", "cost", "exists"}
+MAY_BE_NULL = {
+    "median_cost_feasible",
+    "best_cost_feasible",
+    "gap_pct",
+    "cost",
+    "exists",
+    "affinity_cpus",
+    "load_average_1_5_15",
+    "load_average_at_end",
+    "x_km",
+}
 
 
 def numbers(node: Any, path: str = "") -> Iterator[tuple[str, Any]]:

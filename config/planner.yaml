@@ -1,0 +1,50 @@
+# planner-service configuration (validated at start: an error names this file, the key and the
+# reason, and the daemon exits 2). Units are in the key names; times are wall-clock seconds.
+
+identity:                 # who the service is on the MAVLink network (a GCS-side component)
+  sysid: 245
+  compid: 190             # MAV_COMP_ID_MISSIONPLANNER; 0 is for targeting only
+
+links:                    # MAVLink 2 endpoints, loopback only (put mavlink-router in front of radios)
+  - url: udpin:127.0.0.1:14550   # bind here; answer whoever sends (uav-sim --out udp:127.0.0.1:14550)
+    mission_timeout_s: 1.5       # wait for MISSION_REQUEST / MISSION_ACK / COMMAND_ACK (spec: 1.5)
+    item_timeout_s: 0.25         # wait for each item on download (spec: 0.25)
+    retries: 5                   # then the transfer fails with a timeout (spec: 5)
+  # - url: udpout:127.0.0.1:14551  # a second link, e.g. a router port; radios want longer timeouts
+
+autopilot_flavour: px4    # px4 | generic: the first waypoint is seq 0; ardupilot: seq 0 is home
+
+origin:                   # WGS84 point under the planning frame's (0, 0); home of the missions
+  lat_deg: 47.397742
+  lon_deg: 8.545594
+  alt_m: 488.0
+
+own:                      # our UAVs: MAVLink system id (autopilot compid 1) and assigned target
+  - {id: UAV0, sysid: 1, target: ENEMY0}
+  - {id: UAV1, sysid: 2, target: ENEMY1}
+  - {id: UAV2, sysid: 3, target: ENEMY2}
+  - {id: UAV3, sysid: 4, target: ENEMY3}
+
+enemies:                  # tracked by GLOBAL_POSITION_INT from a sysid and/or ADSB_VEHICLE by ICAO
+  - {id: ENEMY0, sysid: 101, icao: 0xE0A001}
+  - {id: ENEMY1, sysid: 102, icao: 0xE0A002}
+  - {id: ENEMY2, sysid: 103, icao: 0xE0A003}
+  - {id: ENEMY3, sysid: 104, icao: 0xE0A004}
+
+planner:
+  scenario: scenario-paper.yaml  # rules, speed, area, altitude and planner: section (relative path)
+  seed: 1                 # the optimiser's random stream
+  upload_tolerance_m: 25  # a plan whose waypoints all moved less than this is not re-uploaded
+  # algorithm: fa         # inline keys override the scenario's (also: rules:, params:, speed_mps,
+                          # area_half_width_km, altitude_m)
+
+dt_s: 1.0                 # RHC control horizon Δt: one snapshot, plan and upload per Δt
+
+tracks:
+  own_silent_s: 3.5       # a UAV not heard for this long leaves the plan (QGC's link-loss time)
+  enemy_extrapolate_s: 5.0  # a silent enemy is flown on at constant velocity this long, then dropped
+  max_speed_mps: 1000.0   # position reports faster than this are wild values and are rejected
+
+control_socket: /run/planner-service/control.sock  # AF_UNIX, mode 0600, for `planner-service status`
+log_level: INFO           # DEBUG | INFO | WARNING | ERROR
+time_scale: 1.0           # vehicle seconds per wall second: 1 for aircraft; uav-sim's --speed for SITL

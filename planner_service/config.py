@@ -1,0 +1,314 @@
+"""The service's configuration: ``config/planner.yaml`` -> typed, validated dataclasses.
+
+Validated whole at start, before any socket is opened; every error names the file, the dotted key
+and the reason (``swarm_common.yamlfields.ConfigError``), and ``planner-service run`` exits 2 on it.
+The planner's rules and parameters may come from a scenario file (``planner.scenario``), so that the
+daemon flies with exactly the parameters the offline runs were measured with; keys given inline
+under ``planner:`` override the scenario's.
+"""
+
+from __future__ import annotations
+
+import ipaddress
+import logging
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+from swarm_common.scenario import (
+    GeoOrigin,
+    PlannerParams,
+    Rules,
+    load_scenario,
+    read_planner_params,
+    read_rules,
+)
+from swarm_common.yamlfields import ConfigError, Fields, load_yaml_mapping
+
+FLAVOURS = ("px4", "generic", "ardupilot")
+LINK_MODES = ("udpin", "udpout")
+LOG_LEVELS = ("DEBUG", "INFO", "WARNING", "ERROR")
+DEFAULT_CONTROL_SOCKET = "/run/planner-service/control.sock"
+
+
+@dataclass(frozen=True)
+class Endpoint:
+    """``udpin:HOST:PORT`` binds HOST:PORT and answers whoever sends; ``udpout`` sends to it."""
+
+    mode: str
+    host: str
+    port: int
+
+    def __str__(self) -> str:
+        return f"{self.mode}:{self.host}:{self.port}"
+
+
+@dataclass(frozen=True)
+class LinkConfig:
+    """One MAVLink endpoint and the mission-protocol timing its radio allows."""
+
+    endpoint: Endpoint
+    mission_timeout_s: float = 1.5  # MISSION_COUNT / ACK / COMMAND_ACK wait (spec default)
+    item_timeout_s: float = 0.25  # item wait on download (spec default)
+    retries: int = 5
+
+
+@dataclass(frozen=True)
+class Identity:
+    sysid: int = 245
+    compid: int = 190  # MAV_COMP_ID_MISSIONPLANNER; never 0
+
+
+@dataclass(frozen=True)
+class OwnUavConfig:
+    id: str
+    sysid: int
+    target: str
+    compid: int = 1  # MAV_COMP_ID_AUTOPILOT1
+
+
+@dataclass(frozen=True)
+class EnemyConfig:
+    id: str
+    sysid: int | None  # GLOBAL_POSITION_INT from this system
+    icao: int | None  # ADSB_VEHICLE with this ICAO address
+
+
+@dataclass(frozen=True)
+class TrackLimits:
+    own_silent_s: float = 3.5  # QGC's link-loss time: the UAV leaves the plan
+    enemy_extrapolate_s: float = 5.0  # a silent enemy is flown on at constant velocity this long
+    max_speed_mps: float = 1000.0  # reports faster than this are wild values
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    rules: Rules
+    params: PlannerParams
+    speed_mps: float
+    area_half_width_km: float
+    altitude_m: float  # mission item z, metres above home (MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
+    seed: int = 1
+    upload_tolerance_m: float = 25.0  # a plan whose waypoints all moved less is not re-uploaded
+
+
+@dataclass(frozen=True)
+class Config:
+    path: str
+    identity: Identity
+    links: tuple[LinkConfig, ...]
+    autopilot_flavour: str
+    origin: GeoOrigin
+    own: tuple[OwnUavConfig, ...]
+    enemies: tuple[EnemyConfig, ...]
+    planner: PlannerConfig
+    dt_s: float
+    tracks: TrackLimits
+    control_socket: Path
+    log_level: str
+    time_scale: float = 1.0  # vehicle seconds per wall second: 1 for aircraft, --speed for SITL
+
+    @property
+    def home_at_seq0(self) -> bool:
+        return self.autopilot_flavour == "ardupilot"
+
+    @property
+    def log_level_number(self) -> int:
+        return int(logging.getLevelName(self.log_level))
+
+
+def load_config(path: str | Path) -> Config:
+    """Read and validate the service configuration; raises ConfigError."""
+    f = Fields(load_yaml_mapping(path), path)
+    identity = _read_identity(f.section("identity", required=False))
+    links = tuple(_read_link(s) for s in f.sections("links"))
+    origin = _read_origin(f.section("origin"))
+    own = tuple(_read_own(s) for s in f.sections("own"))
+    enemies = tuple(_read_enemy(s) for s in f.sections("enemies"))
+    planner = _read_planner(f.section("planner"), Path(path))
+    tracks = _read_tracks(f.section("tracks", required=False))
+    config = Config(
+        path=str(path),
+        identity=identity,
+        links=links,
+        autopilot_flavour=f.string("autopilot_flavour", "px4", choices=FLAVOURS),
+        origin=origin,
+        own=own,
+        enemies=enemies,
+        planner=planner,
+        dt_s=f.number("dt_s", planner.params.dt_s, lo=0.05, hi=60.0),
+        tracks=tracks,
+        control_socket=Path(f.string("control_socket", DEFAULT_CONTROL_SOCKET)),
+        log_level=f.string("log_level", "INFO", choices=LOG_LEVELS),
+        time_scale=f.number("time_scale", 1.0, lo=0.0, lo_open=True, hi=1000.0),
+    )
+    f.reject_unknown()
+    _check_identities(config, path)
+    return config
+
+
+def parse_endpoint(text: str) -> Endpoint:
+    """``udpin:HOST:PORT`` or ``udpout:HOST:PORT`` with a loopback HOST; ValueError says why."""
+    mode, sep, rest = text.partition(":")
+    host, sep2, port_text = rest.rpartition(":")
+    if mode not in LINK_MODES or not sep or not sep2 or not host:
+        raise ValueError(f"expected udpin:HOST:PORT or udpout:HOST:PORT, got {text!r}")
+    host = "127.0.0.1" if host == "localhost" else host.strip("[]")
+    try:
+        port = int(port_text)
+    except ValueError:
+        raise ValueError(f"port {port_text!r} is not a number") from None
+    if not 1 <= port <= 65535:
+        raise ValueError(f"port must be 1..65535, got {port}")
+    try:
+        ip = ipaddress.ip_address(host)
+    except ValueError:
+        raise ValueError(f"{host!r} is not an IP address (or localhost)") from None
+    if not ip.is_loopback:
+        # The daemon runs next to ground control; radios and routers sit behind mavlink-router.
+        raise ValueError(f"{host} is not a loopback address (127.0.0.0/8, ::1)")
+    return Endpoint(mode, str(ip), port)
+
+
+def _read_identity(f: Fields) -> Identity:
+    identity = Identity(
+        sysid=f.integer("sysid", 245, lo=1, hi=255),
+        compid=f.integer("compid", 190, lo=1, hi=255),
+    )
+    f.reject_unknown()
+    return identity
+
+
+def _read_link(f: Fields) -> LinkConfig:
+    url = f.string("url")
+    try:
+        endpoint = parse_endpoint(url)
+    except ValueError as exc:
+        raise f.error("url", str(exc)) from None
+    d = LinkConfig(endpoint)
+    link = LinkConfig(
+        endpoint=endpoint,
+        mission_timeout_s=f.number("mission_timeout_s", d.mission_timeout_s, lo=0.05, hi=60.0),
+        item_timeout_s=f.number("item_timeout_s", d.item_timeout_s, lo=0.05, hi=60.0),
+        retries=f.integer("retries", d.retries, lo=0, hi=100),
+    )
+    f.reject_unknown()
+    return link
+
+
+def _read_origin(f: Fields) -> GeoOrigin:
+    origin = GeoOrigin(
+        lat_deg=f.number("lat_deg", lo=-89.0, hi=89.0),
+        lon_deg=f.number("lon_deg", lo=-180.0, hi=180.0),
+        alt_m=f.number("alt_m", 0.0, lo=-500.0, hi=10000.0),
+    )
+    f.reject_unknown()
+    return origin
+
+
+def _read_own(f: Fields) -> OwnUavConfig:
+    uav = OwnUavConfig(
+        id=f.string("id"),
+        sysid=f.integer("sysid", lo=1, hi=255),
+        target=f.string("target"),
+        compid=f.integer("compid", 1, lo=1, hi=255),
+    )
+    f.reject_unknown()
+    return uav
+
+
+def _read_enemy(f: Fields) -> EnemyConfig:
+    enemy = EnemyConfig(
+        id=f.string("id"),
+        sysid=f.integer("sysid", lo=1, hi=255) if f.has("sysid") else None,
+        icao=f.integer("icao", lo=1, hi=0xFFFFFF) if f.has("icao") else None,
+    )
+    if enemy.sysid is None and enemy.icao is None:
+        raise f.error(
+            "id", "an enemy needs a sysid (GLOBAL_POSITION_INT) or an icao (ADSB_VEHICLE)"
+        )
+    f.reject_unknown()
+    return enemy
+
+
+def _read_planner(f: Fields, config_path: Path) -> PlannerConfig:
+    """The scenario file (if named) gives the base; inline keys override it."""
+    if f.has("scenario"):
+        scenario_path = config_path.parent / f.string("scenario")
+        s = load_scenario(scenario_path)  # its own errors name the scenario file
+        base = PlannerConfig(s.rules, s.planner, s.speed_mps, s.area_half_width_km, s.altitude_m)
+    else:
+        base = PlannerConfig(
+            Rules(),
+            PlannerParams(),
+            speed_mps=f.number("speed_mps", lo=0.0, lo_open=True, hi=2000.0),
+            area_half_width_km=f.number("area_half_width_km", lo=0.0, lo_open=True, hi=1000.0),
+            altitude_m=f.number("altitude_m", lo=0.0, hi=20000.0),
+        )
+    rules = read_rules(f.section("rules")) if f.has("rules") else base.rules
+    params = read_planner_params(f.section("params")) if f.has("params") else base.params
+    if f.has("algorithm"):
+        params = replace(params, algorithm=f.string("algorithm", choices=("ifa", "fa")))
+    planner = PlannerConfig(
+        rules=rules,
+        params=params,
+        speed_mps=f.number("speed_mps", base.speed_mps, lo=0.0, lo_open=True, hi=2000.0),
+        area_half_width_km=f.number(
+            "area_half_width_km", base.area_half_width_km, lo=0.0, lo_open=True, hi=1000.0
+        ),
+        altitude_m=f.number("altitude_m", base.altitude_m, lo=0.0, hi=20000.0),
+        seed=f.integer("seed", 1, lo=0),
+        upload_tolerance_m=f.number("upload_tolerance_m", 25.0, lo=0.0, hi=10000.0),
+    )
+    f.reject_unknown()
+    return planner
+
+
+def _read_tracks(f: Fields) -> TrackLimits:
+    d = TrackLimits()
+    limits = TrackLimits(
+        own_silent_s=f.number("own_silent_s", d.own_silent_s, lo=0.1, hi=600.0),
+        enemy_extrapolate_s=f.number(
+            "enemy_extrapolate_s", d.enemy_extrapolate_s, lo=0.0, hi=600.0
+        ),
+        max_speed_mps=f.number("max_speed_mps", d.max_speed_mps, lo=1.0, hi=10000.0),
+    )
+    f.reject_unknown()
+    return limits
+
+
+def _check_identities(c: Config, path: str | Path) -> None:
+    ids: set[str] = set()
+    sysids: dict[int, str] = {c.identity.sysid: "identity.sysid"}
+    icaos: set[int] = set()
+    entries: list[tuple[str, str, int | None]] = [
+        *((f"own[{i}]", u.id, u.sysid) for i, u in enumerate(c.own)),
+        *((f"enemies[{i}]", e.id, e.sysid) for i, e in enumerate(c.enemies)),
+    ]
+    for key, ident, sysid in entries:
+        if ident in ids:
+            raise ConfigError(path, f"{key}.id", f"duplicate id {ident!r}")
+        ids.add(ident)
+        if sysid is not None:
+            if sysid in sysids:
+                raise ConfigError(
+                    path, f"{key}.sysid", f"sysid {sysid} already used by {sysids[sysid]}"
+                )
+            sysids[sysid] = key
+    for i, e in enumerate(c.enemies):
+        if e.icao is not None:
+            if e.icao in icaos:
+                raise ConfigError(path, f"enemies[{i}].icao", f"duplicate ICAO address {e.icao:#x}")
+            icaos.add(e.icao)
+    enemy_ids = {e.id for e in c.enemies}
+    targets: set[str] = set()
+    for i, u in enumerate(c.own):
+        if u.target not in enemy_ids:
+            raise ConfigError(path, f"own[{i}].target", f"no enemy has id {u.target!r}")
+        if u.target in targets:
+            raise ConfigError(path, f"own[{i}].target", f"{u.target!r} is assigned twice")
+        targets.add(u.target)
+    seen: set[Endpoint] = set()
+    for i, link in enumerate(c.links):
+        if link.endpoint in seen:
+            raise ConfigError(path, f"links[{i}].url", f"{link.endpoint} is listed twice")
+        seen.add(link.endpoint)

@@ -1,0 +1,237 @@
+"""MAVLink 2 over UDP on asyncio datagram endpoints, with pymavlink's codec.
+
+Transport only: one socket per configured endpoint, datagrams decoded one by one
+(``swarm_common.mavlink.Decoder``; MAVLink over UDP carries whole packets per datagram), messages
+handed to listeners, and messages out routed by target sysid to the endpoint and address the system
+was last heard on (as mavlink-router does), or to every endpoint while it has not been heard yet.
+HEARTBEAT goes out at 1 Hz as MAV_TYPE_GCS so that vehicles see their ground station alive.
+
+``udpin:HOST:PORT`` binds the address and sends to every peer heard in the last PEER_TIMEOUT_S;
+``udpout:HOST:PORT`` binds an ephemeral port and sends to that address.
+
+Issue 5 hooks: ``Link.inbound`` and ``Link.outbound`` are byte filters (datagram -> datagram or
+None to drop) where signing checks and fault injection go; ``Link.encoder`` is where
+``setup_signing`` goes.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import cast
+
+from planner_service.config import Endpoint, Identity
+from swarm_common.mavlink import Decoder, Encoder, Message, mavlink2
+
+log = logging.getLogger(__name__)
+
+HEARTBEAT_PERIOD_S = 1.0
+PEER_TIMEOUT_S = 10.0
+Address = tuple[str, int]
+ByteFilter = Callable[[bytes, Address], bytes | None]
+Listener = Callable[[Message], None]
+
+
+@dataclass
+class EndpointStats:
+    datagrams_in: int = 0
+    messages_in: int = 0
+    malformed: int = 0
+    filtered_in: int = 0  # dropped by the inbound hook (bad signature, injected loss)
+    datagrams_out: int = 0
+    bytes_out: int = 0
+    send_errors: int = 0
+
+
+@dataclass
+class SystemLink:
+    """What we know of one remote MAVLink system's connection."""
+
+    sysid: int
+    endpoint: int  # index of the endpoint it was last heard on
+    address: Address
+    last_heard: float  # monotonic seconds
+    last_heartbeat: float | None = None
+    mav_type: int | None = None
+    autopilot: int | None = None
+    messages: int = 0
+
+    def age_s(self, now: float) -> float:
+        return now - self.last_heard
+
+
+@dataclass
+class UdpEndpoint(asyncio.DatagramProtocol):
+    index: int
+    endpoint: Endpoint
+    on_datagram: Callable[[UdpEndpoint, bytes, Address], None]
+    stats: EndpointStats = field(default_factory=EndpointStats)
+    transport: asyncio.DatagramTransport | None = None
+    peers: dict[Address, float] = field(default_factory=dict)
+
+    async def open(self) -> None:
+        loop = asyncio.get_running_loop()
+        e = self.endpoint
+        if e.mode == "udpin":
+            await loop.create_datagram_endpoint(lambda: self, local_addr=(e.host, e.port))
+        else:
+            bind = "::1" if ":" in e.host else "127.0.0.1"
+            await loop.create_datagram_endpoint(lambda: self, local_addr=(bind, 0))
+
+    @property
+    def local_port(self) -> int:
+        assert self.transport is not None
+        return int(self.transport.get_extra_info("sockname")[1])
+
+    def connection_made(self, transport: asyncio.BaseTransport) -> None:
+        self.transport = cast(asyncio.DatagramTransport, transport)
+
+    def datagram_received(self, data: bytes, addr: tuple[str | object, ...]) -> None:
+        a = (str(addr[0]), int(str(addr[1])))
+        self.peers[a] = time.monotonic()
+        self.on_datagram(self, data, a)
+
+    def error_received(self, exc: Exception) -> None:
+        # ECONNREFUSED from a peer that went away: normal on loopback, counted.
+        self.stats.send_errors += 1
+        log.debug("%s: %s", self.endpoint, exc)
+
+    def destinations(self) -> list[Address]:
+        if self.endpoint.mode == "udpout":
+            return [(self.endpoint.host, self.endpoint.port)]
+        now = time.monotonic()
+        return [a for a, seen in self.peers.items() if now - seen <= PEER_TIMEOUT_S]
+
+    def sendto(self, data: bytes, addr: Address) -> None:
+        if self.transport is None or self.transport.is_closing():
+            return
+        self.stats.datagrams_out += 1
+        self.stats.bytes_out += len(data)
+        self.transport.sendto(data, addr)
+
+    def close(self) -> None:
+        if self.transport is not None:
+            self.transport.close()
+            self.transport = None
+
+
+class Link:
+    """All endpoints of the service as one MAVLink network, seen from our identity."""
+
+    def __init__(
+        self,
+        endpoints: tuple[Endpoint, ...],
+        identity: Identity,
+        heartbeat_type: int = mavlink2.MAV_TYPE_GCS,
+    ) -> None:
+        self.identity = identity
+        self.encoder = Encoder(identity.sysid, identity.compid)
+        self._decoders = [Decoder() for _ in endpoints]
+        self.endpoints = [UdpEndpoint(i, e, self._on_datagram) for i, e in enumerate(endpoints)]
+        self.systems: dict[int, SystemLink] = {}
+        self._listeners: list[Listener] = []
+        self._heartbeat_type = heartbeat_type
+        self._heartbeat_task: asyncio.Task[None] | None = None
+        self.inbound: ByteFilter | None = None
+        self.outbound: ByteFilter | None = None
+
+    async def open(self) -> None:
+        try:
+            for ep in self.endpoints:
+                await ep.open()
+        except OSError:
+            self.close()
+            raise
+        self._heartbeat_task = asyncio.create_task(self._heartbeats(), name="heartbeat")
+
+    def listen(self, listener: Listener) -> Callable[[], None]:
+        """Call ``listener`` with every message received; returns the function that stops it."""
+        self._listeners.append(listener)
+        return lambda: self._listeners.remove(listener)
+
+    # --- in -------------------------------------------------------------------------------
+
+    def _on_datagram(self, ep: UdpEndpoint, data: bytes, addr: Address) -> None:
+        ep.stats.datagrams_in += 1
+        if self.inbound is not None:
+            filtered = self.inbound(data, addr)
+            if filtered is None:
+                ep.stats.filtered_in += 1
+                return
+            data = filtered
+        decoder = self._decoders[ep.index]
+        before = decoder.stats.malformed
+        messages = decoder.decode(data)
+        if decoder.stats.malformed != before:
+            ep.stats.malformed += 1
+        now = time.monotonic()
+        for msg in messages:
+            ep.stats.messages_in += 1
+            self._note_system(msg, ep.index, addr, now)
+            for listener in list(self._listeners):
+                try:
+                    listener(msg)
+                except Exception:  # one bad consumer must not take the link down
+                    log.exception("listener failed on %s", msg.get_type())
+
+    def _note_system(self, msg: Message, endpoint: int, addr: Address, now: float) -> None:
+        sysid = int(msg.get_srcSystem())
+        if sysid == self.identity.sysid or sysid == 0:
+            return
+        s = self.systems.get(sysid)
+        if s is None:
+            s = self.systems[sysid] = SystemLink(sysid, endpoint, addr, now)
+        s.endpoint, s.address, s.last_heard = endpoint, addr, now
+        s.messages += 1
+        if msg.get_type() == "HEARTBEAT":
+            s.last_heartbeat = now
+            s.mav_type, s.autopilot = int(msg.type), int(msg.autopilot)
+
+    # --- out ------------------------------------------------------------------------------
+
+    def send(self, msg: Message, target_sysid: int | None = None) -> int:
+        """Encode once and send toward ``target_sysid`` (None: everyone); returns bytes sent."""
+        data = self.encoder.encode(msg)
+        route = self.systems.get(target_sysid) if target_sysid is not None else None
+        sent = 0
+        if route is not None:
+            sent += self._sendto(self.endpoints[route.endpoint], data, route.address)
+        else:
+            for ep in self.endpoints:
+                for addr in ep.destinations():
+                    sent += self._sendto(ep, data, addr)
+        return sent
+
+    def _sendto(self, ep: UdpEndpoint, data: bytes, addr: Address) -> int:
+        if self.outbound is not None:
+            filtered = self.outbound(data, addr)
+            if filtered is None:
+                return 0
+            data = filtered
+        ep.sendto(data, addr)
+        return len(data)
+
+    def bytes_sent(self) -> int:
+        return sum(ep.stats.bytes_out for ep in self.endpoints)
+
+    async def _heartbeats(self) -> None:
+        msg = mavlink2.MAVLink_heartbeat_message(
+            self._heartbeat_type, mavlink2.MAV_AUTOPILOT_INVALID, 0, 0, mavlink2.MAV_STATE_ACTIVE, 3
+        )
+        while True:
+            self.send(msg)
+            await asyncio.sleep(HEARTBEAT_PERIOD_S)
+
+    async def aclose(self) -> None:
+        task, self._heartbeat_task = self._heartbeat_task, None
+        if task is not None:
+            task.cancel()
+            await asyncio.gather(task, return_exceptions=True)
+        self.close()
+
+    def close(self) -> None:
+        for ep in self.endpoints:
+            ep.close()
