@@ -22,6 +22,10 @@ stderr. Stages:
    (``bench/layouts.py``), N = 4, 8, 16, 32. If no benchmark run is feasible, a long improved-FA
    run looks for a feasible witness, so that "never feasible" and "infeasible layout" differ.
 
+Own and NvN runs also report ``cpu_median_ms`` (``time.process_time``, all threads of this
+process): CPU well above wall time means numpy's BLAS ran threads (firefly.py's distance matmul
+does at D >= 64), and wall time well above CPU time means other work held the cores.
+
 Costs are eq. 9 as ``planner_service.planning.cost.evaluate`` computes it, in the scenario's
 working precision (``planner.precision``, float32 by default); a feasible plan has violation 0.
 """
@@ -50,6 +54,8 @@ from planner_service.planning.rhc import RhcPlanner, build_problem, objective_fo
 from swarm_common.scenario import PlannerParams, Scenario, load_scenario
 
 DEFAULT_SCENARIO = "config/scenario-paper.yaml"
+THREAD_ENV = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+"""Recorded because firefly.py's distance matmul runs on OpenBLAS threads at D >= 64."""
 Json = dict[str, Any]
 DESCRIPTION = "Planner benchmark: one RHC cycle, our FA / improved FA vs peers, NvN scaling."
 
@@ -131,6 +137,11 @@ def time_stats(seconds: Sequence[float]) -> Json:
     }
 
 
+def cpu_median_ms(runs: Sequence[OwnRun]) -> float:
+    """Median CPU time of this process (all its threads) per run, ms."""
+    return round(1000.0 * float(np.median([r.cpu_seconds for r in runs])), 3)
+
+
 def cost_stats(costs: Sequence[float], violations: Sequence[float], best: float | None) -> Json:
     """Median cost (all runs and feasible runs), feasible fraction and gap to best-known.
 
@@ -160,7 +171,8 @@ def gap_pct(cost: float, best: float) -> float:
 
 @dataclass(frozen=True)
 class OwnRun:
-    seconds: float
+    seconds: float  # wall clock
+    cpu_seconds: float  # this process's CPU time: tells contention apart from slowness
     cost: float
     violation: float
     evaluations: int
@@ -173,29 +185,30 @@ def own_step(
     planner = RhcPlanner(
         scenario.rules, params, scenario.speed_mps, layout.area_half_width_km, seed, variant
     )
-    started = time.perf_counter()
+    started, cpu = time.perf_counter(), time.process_time()
     plan = planner.step(layout.snapshot)
-    seconds = time.perf_counter() - started
+    seconds, cpu = time.perf_counter() - started, time.process_time() - cpu
     result = plan.result
     if result is None:
         raise RuntimeError(f"{layout.name}: nothing to plan at t = 0")
-    return OwnRun(seconds, result.cost, result.violation, result.evaluations)
+    return OwnRun(seconds, cpu, result.cost, result.violation, result.evaluations)
 
 
 def own_minimize(sub: Subproblem, params: PlannerParams, variant: str, seed: int) -> OwnRun:
     """The optimiser alone on a built problem, no warm start."""
     optimizer = FireflyOptimizer(settings_from(params, variant))
     rng = np.random.default_rng(seed)
-    started = time.perf_counter()
+    started, cpu = time.perf_counter(), time.process_time()
     result: OptimResult = optimizer.minimize(sub.objective, sub.dimension, sub.bound, rng)
-    seconds = time.perf_counter() - started
-    return OwnRun(seconds, result.cost, result.violation, result.evaluations)
+    seconds, cpu = time.perf_counter() - started, time.process_time() - cpu
+    return OwnRun(seconds, cpu, result.cost, result.violation, result.evaluations)
 
 
 def summarise_runs(runs: Sequence[OwnRun], timed: str) -> Json:
     return {
         "timed": timed,
         **time_stats([r.seconds for r in runs]),
+        "cpu_median_ms": cpu_median_ms(runs),
         "evaluations": int(np.median([r.evaluations for r in runs])),
         "costs": [r.cost for r in runs],
         "violations": [r.violation for r in runs],
@@ -361,6 +374,7 @@ def nvn_stage(scenario: Scenario, params: PlannerParams, config: BenchConfig) ->
             "dimension": n * params.waypoints,
             "timed": "RhcPlanner(seed).step(snapshot), improved FA, fresh planner",
             **time_stats([r.seconds for r in runs]),
+            "cpu_median_ms": cpu_median_ms(runs),
             "evaluations": runs[0].evaluations,
             **cost_stats([r.cost for r in runs], [r.violation for r in runs], None),
         }
@@ -415,6 +429,7 @@ def machine_info() -> Json:
         "niapy": niapy.__version__,
         "pymoo": pymoo.__version__,
         "load_average_1_5_15": list(os.getloadavg()) if hasattr(os, "getloadavg") else None,
+        "thread_env": {k: os.environ.get(k) for k in THREAD_ENV},
     }
 
 

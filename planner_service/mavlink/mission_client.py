@@ -258,7 +258,7 @@ class MissionClient:
                     self.sysid, self.compid, seq, MAV_MISSION_TYPE_MISSION
                 ),
                 "MISSION_ITEM_INT",
-                lambda m, s=seq: int(m.seq) == s,
+                _seq_is(seq),
                 self.timing.item_timeout_s,
             )
             items.append(MissionItemInt.of(msg))
@@ -323,3 +323,7 @@ class MissionClient:
                 if result == mavlink2.MAV_RESULT_FAILED:
                     raise SetCurrentFailed(f"sysid {self.sysid}: set current {seq}: FAILED")
         raise SetCurrentFailed(f"sysid {self.sysid}: MISSION_CURRENT never reported seq {seq}")
+
+
+def _seq_is(seq: int) -> Callable[[Message], bool]:
+    return lambda m: int(m.seq) == seq

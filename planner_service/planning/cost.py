@@ -265,28 +265,41 @@ class _Paths:
         n = offsets.shape[0]
         self.c = c = problem.consts(n)
         y = np.ascontiguousarray(np.asarray(offsets).transpose(2, 1, 0), dtype=c.dtype)
-        self.px, self.py = problem.frame.decode_columns(y, c.basis)  # (Q, N, n)
-        self.sx = self.px[1:] - self.px[:-1]  # (S, N, n), S = m + 1
-        self.sy = self.py[1:] - self.py[:-1]
-        self.length_sq = self.sx * self.sx + self.sy * self.sy
+        self.pts = pts = problem.frame.decode_columns(y, c.basis)  # (2, Q, N, n)
+        self.px, self.py = pts[0], pts[1]
+        # Segment vectors, preceded by the current heading as a unit vector so that one pass
+        # of atan2 gives the turn at O and at every waypoint.
+        q, n_uavs, n = pts.shape[1:]
+        self.legs = legs = np.empty((2, q, n_uavs, n), dtype=c.dtype)
+        legs[:, 0] = c.heading
+        np.subtract(pts[:, 1:], pts[:, :-1], out=legs[:, 1:])
+        self.seg = legs[:, 1:]  # (2, S, N, n), S = m + 1
+        self.sx, self.sy = self.seg[0], self.seg[1]
+        sq = np.square(self.seg)
+        self.length_sq = sq[0] + sq[1]
         self.length = np.sqrt(self.length_sq)
 
     # -- eq. 1, 10 --------------------------------------------------------------------------
-    def yaw_angles(self) -> FloatArray:
-        """|Δφ| at P_1..P_m (m, N, n), zero where the waypoint is unused.
+    def turns(self) -> FloatArray:
+        """|Δφ| at O (index 0, from the current heading) and at P_1..P_m: (S, N, n).
 
-        atan2(cross, dot) of consecutive segments is the signed turn, already in (-π, π].
+        atan2(cross, dot) of consecutive legs is the signed turn, already in (-π, π].
         """
-        ax, ay, bx, by = self.sx[:-1], self.sy[:-1], self.sx[1:], self.sy[1:]
-        turn = np.abs(np.arctan2(ax * by - ay * bx, ax * bx + ay * by))
+        a, b = self.legs[:, :-1], self.legs[:, 1:]
+        prod = a * b
+        cross = a[0] * b[1] - a[1] * b[0]
+        turn = np.abs(np.arctan2(cross, prod[0] + prod[1]))
         if not self.c.all_active:
-            turn *= self.c.active
+            turn[1:] *= self.c.active
         return turn
+
+    def yaw_angles(self) -> FloatArray:
+        """|Δφ| at P_1..P_m (m, N, n), zero where the waypoint is unused (eq. 1)."""
+        return self.turns()[1:]
 
     def initial_turn(self) -> FloatArray:
         """|φ_1 - ψ|: the turn at O from the current heading (decision 5), (N, n)."""
-        hx, hy, bx, by = self.c.hx, self.c.hy, self.sx[0], self.sy[0]
-        return np.abs(np.arctan2(hx * by - hy * bx, hx * bx + hy * by))
+        return self.turns()[0]
 
     def max_yaw(self) -> FloatArray:
         yaw = self.yaw_angles().max(axis=(0, 1))
@@ -310,23 +323,24 @@ class _Paths:
         to [0, 1].
         """
         c = self.c
-        ax, ay, dx, dy = self.px[:-1], self.py[:-1], self.sx, self.sy
+        start, seg = self.pts[:, None, :-1], self.seg[:, None]  # (2, 1, S, N, n)
         if c.moving_threats:
             t0, t1 = self.segment_times()
-            dur = t1 - t0
-            rx = ax - (c.threat_x + c.threat_vx * t0)
-            ry = ay - (c.threat_y + c.threat_vy * t0)
-            dx, dy = dx - c.threat_vx * dur, dy - c.threat_vy * dur
-            dd = dx * dx + dy * dy
+            rel = start - (c.threat_pos + c.threat_vel * t0)
+            seg = seg - c.threat_vel * (t1 - t0)
+            sq = np.square(seg)
+            dd = np.maximum(sq[0] + sq[1], TINY)
         else:
-            rx, ry, dd = ax - c.threat_x, ay - c.threat_y, self.length_sq
-        u = rx * dx
-        u += ry * dy
-        u /= np.maximum(dd, TINY)
+            rel = start - c.threat_pos
+            dd = np.maximum(self.length_sq, TINY)
+        prod = rel * seg
+        u = prod[0] + prod[1]
+        u /= dd
         np.minimum(u, 0.0, out=u)  # minus the foot parameter, clamped to [-1, 0]
         np.maximum(u, -1.0, out=u)
-        ex, ey = rx - u * dx, ry - u * dy
-        return np.sqrt(ex * ex + ey * ey)
+        rel -= u * seg
+        np.square(rel, out=rel)
+        return np.sqrt(rel[0] + rel[1])
 
     # -- eq. 6, 13 ---------------------------------------------------------------------------
     def _pair_windows(self) -> tuple[FloatArray, ...]:
@@ -395,10 +409,10 @@ class _Paths:
         p, lim, c = self.p, self.p.limits, self.c
         w_yaw, w_len, w_threat, w_sep = p.weights
         zeros = np.zeros(self.px.shape[-1], dtype=c.dtype)
-        yaw = self.yaw_angles()
-        yaw_excess = np.maximum(yaw - lim.max_yaw_rad, 0.0).sum(axis=(0, 1))
-        if p.constrain_initial_turn:
-            yaw_excess += np.maximum(self.initial_turn() - lim.max_yaw_rad, 0.0).sum(axis=0)
+        turns = self.turns()
+        yaw = turns[1:]
+        judged = turns if p.constrain_initial_turn else yaw
+        yaw_excess = np.maximum(judged - lim.max_yaw_rad, 0.0).sum(axis=(0, 1))
         length = self.length if c.all_active else self.length * c.seg_active
         segment_excess = np.maximum(lim.min_segment_km - length, 0.0)
         if not c.all_active:
@@ -415,10 +429,9 @@ class _Paths:
         else:
             sep_excess = zeros
         sep_cost = self.separation_cost() if p.index_pairs[0].size else zeros
-        half = lim.area_half_width_km
-        out = np.maximum(np.abs(self.px[1:-1]) - half, 0.0) + np.maximum(
-            np.abs(self.py[1:-1]) - half, 0.0
-        )
+        out = np.abs(self.pts[:, 1:-1])
+        out -= lim.area_half_width_km
+        np.maximum(out, 0.0, out=out)
         if not c.all_active:
             out *= c.active
         return Terms(
@@ -430,7 +443,7 @@ class _Paths:
             segment_violation=segment_excess.sum(axis=(0, 1)),
             threat_violation=threat_excess,
             separation_violation=sep_excess,
-            boundary_violation=out.sum(axis=(0, 1)),
+            boundary_violation=out.sum(axis=(0, 1, 2)),
         )
 
 
@@ -444,14 +457,11 @@ class _Consts:
     active: FloatArray  # (m, N, n)
     seg_active: FloatArray  # (S, N, n)
     segment_checked: FloatArray  # (S, N, n): S_min applies
-    basis: tuple[FloatArray, ...]  # stations x, y, cos θ, sin θ, active: (m, N, n)
-    hx: FloatArray  # (N, n) current heading unit vector
-    hy: FloatArray
+    basis: tuple[FloatArray, FloatArray, FloatArray]  # stations, normals (2, m, N, n); active
+    heading: FloatArray  # (2, N, n) current heading unit vector
     moving_threats: bool
-    threat_x: FloatArray  # (K', S, N, n)
-    threat_y: FloatArray
-    threat_vx: FloatArray
-    threat_vy: FloatArray
+    threat_pos: FloatArray  # (2, K', S, N, n)
+    threat_vel: FloatArray
     threat_radius: FloatArray  # r_j, zero on padding and unused segments
     lookahead_segments: int
     fixed_lines: FloatArray  # (6, S, F, n): c_x, c_y, w_x, w_y, t0, t1 of fixed tracks
@@ -485,19 +495,14 @@ class _Consts:
             seg_active=full(seg_active),
             segment_checked=full(seg_active & (used[None, :] > 0)),
             basis=(
-                full(sx.T),
-                full(sy.T),
-                full(np.broadcast_to(f.cos[None, :], sx.T.shape)),
-                full(np.broadcast_to(f.sin[None, :], sx.T.shape)),
+                full(np.stack([sx.T, sy.T])),
+                full(np.broadcast_to(np.stack([-f.sin, f.cos])[:, None, :], (2, *sx.T.shape))),
                 full(f.active.T),
             ),
-            hx=full(np.cos(p.heading_rad)),
-            hy=full(np.sin(p.heading_rad)),
+            heading=full(np.stack([np.cos(p.heading_rad), np.sin(p.heading_rad)])),
             moving_threats=bool(np.any(tl.vx) or np.any(tl.vy)),
-            threat_x=per_threat(tl.x),
-            threat_y=per_threat(tl.y),
-            threat_vx=per_threat(tl.vx),
-            threat_vy=per_threat(tl.vy),
+            threat_pos=np.stack([per_threat(tl.x), per_threat(tl.y)]),
+            threat_vel=np.stack([per_threat(tl.vx), per_threat(tl.vy)]),
             threat_radius=per_threat(tl.radius) * full(seg_active)[None],
             lookahead_segments=_segments_in_lookahead(p, f.m + 1),
             fixed_lines=full(np.stack(_fixed_segments(fx, fy, p.speed_kmps)).transpose(0, 2, 1)),

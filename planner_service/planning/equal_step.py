@@ -83,36 +83,34 @@ class EqualStepFrame:
         offsets = np.asarray(offsets, dtype=float)
         lead = offsets.shape[:-2]
         y = offsets.reshape(-1, self.n_uavs, self.m).transpose(2, 1, 0)  # (m, N, n)
-        px, py = self.decode_columns(np.ascontiguousarray(y))
-        points = np.stack([px, py], axis=-1).transpose(2, 1, 0, 3)  # (n, N, Q, 2)
+        points = self.decode_columns(np.ascontiguousarray(y)).transpose(3, 2, 1, 0)  # (n,N,Q,2)
         return points.reshape(*lead, self.n_uavs, self.m + 2, 2)
 
     def decode_columns(
-        self, y: FloatArray, basis: tuple[FloatArray, ...] | None = None
-    ) -> tuple[FloatArray, FloatArray]:
-        """Hot-path decode: offsets (m, N, n) -> x, y of the path points, each (m + 2, N, n).
+        self, y: FloatArray, basis: tuple[FloatArray, FloatArray, FloatArray] | None = None
+    ) -> FloatArray:
+        """Hot-path decode: offsets (m, N, n) -> path points (2, m + 2, N, n), x then y.
 
         The population is the last, contiguous axis so that every later operation runs over
-        whole rows of candidates. ``basis`` may pass (station x, station y, cos θ, sin θ, active)
-        already broadcast to (m, N, n) in y's precision, to save the broadcasting.
+        whole rows of candidates. ``basis`` may pass (stations, unit normals (-sin θ, cos θ),
+        active) already broadcast to (2, m, N, n) / (m, N, n) in y's precision.
         """
-        active: np.ndarray
         if basis is None:
-            sx, sy = (s.T[:, :, None] for s in self.stations)
-            cos, sin = self.cos[None, :, None], self.sin[None, :, None]
-            active = self.active.T[:, :, None]
+            sx, sy = self.stations
+            stations = np.stack([sx.T, sy.T])[..., None]
+            normal = np.stack([-self.sin, self.cos])[:, None, :, None]
+            active: np.ndarray = self.active.T[:, :, None]
         else:
-            sx, sy, cos, sin, active = basis
+            stations, normal, active = basis
         if not self.active.all():
             y = y * active
         q, n = self.m + 2, y.shape[-1]
-        px = np.empty((q, self.n_uavs, n), dtype=y.dtype)
-        py = np.empty_like(px)
-        px[0], py[0] = self.origin[:, 0:1], self.origin[:, 1:2]
-        px[-1], py[-1] = self.target[:, 0:1], self.target[:, 1:2]
-        np.subtract(sx, y * sin, out=px[1:-1])
-        np.add(sy, y * cos, out=py[1:-1])
-        return px, py
+        pts = np.empty((2, q, self.n_uavs, n), dtype=y.dtype)
+        pts[:, 0] = self.origin.T[:, :, None]
+        pts[:, -1] = self.target.T[:, :, None]
+        np.multiply(y, normal, out=pts[:, 1:-1])
+        pts[:, 1:-1] += stations
+        return pts
 
     def encode(self, waypoints: FloatArray) -> FloatArray:
         """Waypoints (..., N, m, 2), local frame -> lateral offsets y'_k (..., N, m): eq. 20."""

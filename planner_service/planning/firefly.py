@@ -21,8 +21,10 @@ Per iteration k:
     β_ji = β0 · exp(-γ r_ij²)                                    (eq. 17)
 with α_k = α · damping^k. Positions are clipped to the bounds.
 
-Improved FA, subgroup re-initialisation (4.2.1): after the move, firefly i counts the others
-within d_near; if that count exceeds n·C, i and those neighbours are re-drawn uniformly.
+Improved FA, subgroup re-initialisation (4.2.1): on the positions the last move produced,
+firefly i counts the others within d_near; if that count exceeds n·C, i and those neighbours
+are re-drawn uniformly (in the iteration that follows, in place of their move, so that one
+distance matrix per iteration serves both this check and the attraction).
 d_near is an RMS waypoint distance in metres (|x_i - x_j| / sqrt(D), x in km): Table 2's
 d_near = 10 then reads "plans whose waypoints differ by 10 m RMS are the same plan". Read as
 km (or as raw unit distance) every pair of fireflies is "near" and the swarm is re-drawn every
@@ -100,42 +102,19 @@ def deb_order(cost: FloatArray, violation: FloatArray) -> np.ndarray:
     return np.lexsort((cost, violation))
 
 
-class PairDistances:
-    """Squared normalised distances r_ij² = |u_i - u_j|² / D of a population, (n, n).
-
-    Kept up to date row by row: between the crowding check of one iteration and the attraction
-    step of the next only the re-drawn fireflies and a reverted elite move. Computed in float32
-    through one matrix product: the distances only choose whom to follow and how far, while the
-    positions themselves stay in float64.
-    """
-
-    def __init__(self, u: FloatArray) -> None:
-        # Scaled by 1/sqrt(D) up front so that the products are already r².
-        self.u32 = (u * (1.0 / np.sqrt(u.shape[1]))).astype(np.float32)
-        self.norms = (self.u32 * self.u32).sum(axis=1)
-        self.sq = self._rows(self.u32, self.norms)
-
-    def _rows(self, rows: FloatArray, row_norms: FloatArray) -> FloatArray:
-        d2 = rows @ self.u32.T
-        d2 *= np.float32(-2.0)
-        d2 += row_norms[:, None]
-        d2 += self.norms[None, :]
-        np.maximum(d2, 0.0, out=d2)
-        return d2
-
-    def replace_rows(self, u: FloatArray, rows: np.ndarray) -> None:
-        if rows.size:
-            moved = (u[rows] * (1.0 / np.sqrt(u.shape[1]))).astype(np.float32)
-            self.u32[rows] = moved
-            self.norms[rows] = (moved * moved).sum(axis=1)
-            block = self._rows(moved, self.norms[rows])
-            self.sq[rows, :] = block
-            self.sq[:, rows] = block.T
-
-
 def normalised_sq_distances(u: FloatArray) -> FloatArray:
-    """r_ij² = |u_i - u_j|² / D for all pairs, (n, n)."""
-    return PairDistances(u).sq
+    """r_ij² = |u_i - u_j|² / D for all pairs, (n, n), through one matrix product.
+
+    In float32: the distances only choose whom to follow and how far, and flag crowding;
+    the positions themselves stay in float64.
+    """
+    w = (u * np.sqrt(2.0 / u.shape[1])).astype(np.float32)  # w_i · w_j = 2 u_i · u_j / D
+    half_norm = 0.5 * (w * w).sum(axis=1)  # |u_i|² / D
+    d2 = w @ w.T
+    np.subtract(half_norm[:, None], d2, out=d2)
+    d2 += half_norm[None, :]
+    np.maximum(d2, 0.0, out=d2)
+    return d2
 
 
 def crowded_subgroups(sq_dist: FloatArray, d_near: float, fraction: float) -> np.ndarray:
@@ -181,20 +160,29 @@ class FireflyOptimizer:
         d_near_unit = s.d_near_m / 1000.0 / bound
         reinitialised = 0
         rows = np.arange(n)
-        dist = PairDistances(u)
         gamma_r = np.float32(s.gamma)
         for k in range(s.iterations):
             log_light = np.log(brightness(order))
             elite = int(order[0])
+            sq = normalised_sq_distances(u)
+            # 4.2.1 on the positions the last location update produced: crowded subgroups
+            # are re-drawn now, evaluated with this iteration's moves, and join the next
+            # attraction round (the elite is never re-drawn).
+            redraw = (
+                crowded_subgroups(sq, d_near_unit, s.subgroup_fraction)
+                if s.variant == "ifa"
+                else np.zeros(n, dtype=bool)
+            )
+            redraw[elite] = False
             # Eq. 14 in logs: argmax_j I_j exp(-γ r_ij) = argmax_j (ln I_j - γ r_ij).
-            score = np.sqrt(dist.sq)
+            score = np.sqrt(sq)
             score *= -gamma_r
             score += log_light.astype(np.float32)[None, :]
             score.ravel()[:: n + 1] = -np.inf  # nobody follows itself
             j = np.argmax(score, axis=1)
             attracted = score[rows, j] > log_light
-            beta = s.beta0 * np.exp(-s.gamma * dist.sq[rows, j].astype(float))  # eq. 17
-            draws = rng.random(size=(2, n, d))
+            beta = s.beta0 * np.exp(-s.gamma * sq[rows, j].astype(float))  # eq. 17
+            draws = rng.random(size=(2, n, d), dtype=np.float32)
             step = u[j] - u
             if s.variant == "ifa":
                 step *= draws[0]  # eq. 18's S^k
@@ -203,23 +191,15 @@ class FireflyOptimizer:
             new_u = u + np.where(attracted[:, None], beta[:, None] * step, walk)
             np.minimum(new_u, 1.0, out=new_u)
             np.maximum(new_u, -1.0, out=new_u)
-            dist = PairDistances(new_u)
-            changed = np.zeros(n, dtype=bool)
-            if s.variant == "ifa":
-                redraw = crowded_subgroups(dist.sq, d_near_unit, s.subgroup_fraction)
-                redraw[elite] = False
-                count = int(redraw.sum())
-                if count:
-                    new_u[redraw] = rng.uniform(-1.0, 1.0, size=(count, d))
-                    reinitialised += count
-                    changed |= redraw
+            count = int(np.count_nonzero(redraw))
+            if count:
+                new_u[redraw] = rng.uniform(-1.0, 1.0, size=(count, d))
+                reinitialised += count
             new_cost, new_viol = objective(new_u * bound)
             evaluations += n
             # The elite keeps its place unless its own trial move is better (elitism).
             if not _better(new_cost[elite], new_viol[elite], cost[elite], viol[elite]):
                 new_u[elite], new_cost[elite], new_viol[elite] = u[elite], cost[elite], viol[elite]
-                changed[elite] = True
-            dist.replace_rows(new_u, np.flatnonzero(changed))
             u, cost, viol = new_u, new_cost, new_viol
             order = deb_order(cost, viol)
             i = int(order[0])

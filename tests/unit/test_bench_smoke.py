@@ -49,6 +49,9 @@ MAY_BE_NULL = {
     "load_average_1_5_15",
     "load_average_at_end",
     "x_km",
+    "OPENBLAS_NUM_THREADS",
+    "OMP_NUM_THREADS",
+    "MKL_NUM_THREADS",
 }
 
 

@@ -1,0 +1,385 @@
+"""The planner daemon: tracks -> one snapshot -> RHC plan -> mission uploads, every Δt.
+
+Every Δt (wall clock ``dt_s / time_scale``) one cycle runs:
+1. one consistent snapshot of all tracks at one instant (``TrackStore.snapshot``);
+2. engagement bookkeeping: a UAV whose target is within strike range, or whose target stopped
+   reporting, is done (``planning.rhc.is_done``, sticky, as the sim's referee keeps it);
+3. the plan, computed in a single worker thread so that the event loop keeps serving the link;
+4. the missions uploaded to all vehicles concurrently (one transfer per vehicle at a time, a newer
+   plan superseding a queued one; an unchanged plan is not sent again), each followed by making its
+   first new waypoint current;
+5. per-cycle metrics: plan ms, upload ms, retries, bytes sent.
+A cycle that overruns Δt is logged and the next one starts at the next Δt boundary (the schedule is
+absolute, so it never drifts). Planning starts once every configured aircraft has been heard.
+
+The control socket serves ``status`` and ``missions`` as JSON; systemd is told READY/WATCHDOG/
+STOPPING when ``NOTIFY_SOCKET`` is set.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+import signal
+import time
+from collections import deque
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+from planner_service.config import Config
+from planner_service.control import ControlError, ControlServer
+from planner_service.mavlink.link import Link
+from planner_service.mavlink.mission_client import MissionClient
+from planner_service.mavlink.mission_items import first_seq, mission_items
+from planner_service.mavlink.tracks import SnapshotReport, TrackStore
+from planner_service.planning.rhc import CyclePlan, RhcPlanner, is_done
+from planner_service.planning.snapshot import OwnState, Snapshot
+from planner_service.sdnotify import Notifier
+from planner_service.uploader import UploadJob, UploadOutcome, VehicleUploader
+
+log = logging.getLogger("planner-service")
+
+KEPT_CYCLES = 20
+LOOP_PROBE_S = 0.005
+WAIT_LOG_EVERY_S = 5.0
+
+
+@dataclass(frozen=True)
+class CycleMetrics:
+    cycle: int
+    t_s: float  # vehicle time since the first cycle
+    started_unix: float
+    plan_ms: float
+    upload_ms: float | None  # until the last of this cycle's uploads was accepted
+    planned: int
+    uploaded: int
+    unchanged: int
+    pending: int  # uploads still running when the cycle ended
+    failed: int
+    retries: int
+    bytes_sent: int  # everything the link sent during the cycle (heartbeats included)
+    overrun_ms: float  # how far the cycle ran past Δt (0 when on time)
+    feasible: bool
+    cost: float | None
+    violation: float | None
+    done: tuple[str, ...]
+    silent: tuple[str, ...]
+    dropped: tuple[str, ...]
+
+
+@dataclass
+class LoopProbe:
+    """How late the event loop wakes a 5 ms sleeper: the loop's worst blocking."""
+
+    max_block_ms: float = 0.0
+    samples: int = 0
+
+    async def run(self) -> None:
+        loop = asyncio.get_running_loop()
+        while True:
+            before = loop.time()
+            await asyncio.sleep(LOOP_PROBE_S)
+            late = (loop.time() - before - LOOP_PROBE_S) * 1000.0
+            self.samples += 1
+            self.max_block_ms = max(self.max_block_ms, late)
+
+
+@dataclass
+class Service:
+    config: Config
+    on_cycle: Callable[[CycleMetrics], None] | None = None
+    control: bool = True  # serve the control socket (the in-process demo also does)
+    cycles: deque[CycleMetrics] = field(default_factory=lambda: deque(maxlen=KEPT_CYCLES))
+    cycle_count: int = 0
+    overruns: int = 0
+    done: set[str] = field(default_factory=set)
+
+    def __post_init__(self) -> None:
+        c = self.config
+        self.link = Link(tuple(lc.endpoint for lc in c.links), c.identity)
+        self.tracks = TrackStore(c)
+        p = c.planner
+        self.planner = RhcPlanner(p.rules, p.params, p.speed_mps, p.area_half_width_km, seed=p.seed)
+        # Per-vehicle mission timing: the link it sits behind is known only once it is heard, so
+        # the first link's settings apply (one radio type per deployment is the common case).
+        timing = c.links[0]
+        self.uploaders = {
+            u.id: VehicleUploader(
+                u,
+                MissionClient(self.link, u.sysid, u.compid, timing),
+                p.upload_tolerance_m / 1000.0,
+            )
+            for u in c.own
+        }
+        self.notifier = Notifier()
+        self.probe = LoopProbe()
+        self._executor: ThreadPoolExecutor | None = None
+        self._tasks: list[asyncio.Task[None]] = []
+        self._control: ControlServer | None = None
+        self._started = time.monotonic()
+        self._t0: float | None = None
+        self.last_plan: CyclePlan | None = None
+        self._report = SnapshotReport((), (), (), ())
+
+    # --- lifecycle ------------------------------------------------------------------------
+
+    async def start(self) -> None:
+        """Open the link and the control socket; raises OSError / ControlError on failure."""
+        await self.link.open()
+        try:
+            if self.control:
+                self._control = ControlServer(
+                    self.config.control_socket,
+                    {"status": self.status, "missions": self.missions},
+                )
+                await self._control.start()
+        except BaseException:
+            await self.link.aclose()
+            raise
+        self._executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="planner")
+        self.link.listen(lambda msg: self.tracks.on_message(msg, time.monotonic()))
+        for up in self.uploaders.values():
+            up.client.__enter__()
+            up.start()
+        self._tasks.append(asyncio.create_task(self.probe.run(), name="loop-probe"))
+        if self.notifier.watchdog_period_s is not None:
+            self._tasks.append(asyncio.create_task(self._watchdog(), name="watchdog"))
+        self.notifier.ready(f"links {', '.join(str(lc.endpoint) for lc in self.config.links)}")
+        log.info(
+            "ready: %s as %d/%d, %d UAVs, Δt %.3g s (time scale %g)",
+            ", ".join(str(lc.endpoint) for lc in self.config.links),
+            self.config.identity.sysid,
+            self.config.identity.compid,
+            len(self.config.own),
+            self.config.dt_s,
+            self.config.time_scale,
+        )
+
+    async def stop(self) -> None:
+        self.notifier.stopping()
+        for task in self._tasks:
+            task.cancel()
+        await asyncio.gather(*self._tasks, return_exceptions=True)
+        self._tasks.clear()
+        for up in self.uploaders.values():
+            await up.stop()
+            up.client.__exit__()
+        if self._control is not None:
+            await self._control.stop()
+            self._control = None
+        await self.link.aclose()
+        if self._executor is not None:
+            self._executor.shutdown(wait=True, cancel_futures=True)
+            self._executor = None
+        log.info("stopped after %d cycles", self.cycle_count)
+
+    async def run(self, stop: asyncio.Event) -> None:
+        """Plan every Δt until ``stop`` is set."""
+        await self._wait_for_tracks(stop)
+        loop = asyncio.get_running_loop()
+        period = self.config.dt_s / self.config.time_scale
+        t0 = loop.time()
+        self._t0 = time.monotonic()
+        k = 0
+        while not stop.is_set():
+            with contextlib.suppress(TimeoutError):
+                await asyncio.wait_for(stop.wait(), max(0.0, t0 + k * period - loop.time()))
+            if stop.is_set():
+                return
+            await self._cycle(k, deadline=t0 + (k + 1) * period)
+            late = loop.time() - (t0 + (k + 1) * period)
+            if late > 0:
+                self.overruns += 1
+                log.warning("cycle %d overran Δt by %.0f ms", k, late * 1000.0)
+                k = int((loop.time() - t0) / period) + 1
+            else:
+                k += 1
+
+    async def _wait_for_tracks(self, stop: asyncio.Event) -> None:
+        last_log = time.monotonic()
+        while not stop.is_set() and not self.tracks.all_heard():
+            with contextlib.suppress(TimeoutError):
+                await asyncio.wait_for(stop.wait(), 0.1)
+            if time.monotonic() - last_log >= WAIT_LOG_EVERY_S:
+                last_log = time.monotonic()
+                _, report = self.tracks.snapshot(last_log, 0.0, self.done)
+                log.info("waiting for first reports from %s", ", ".join(report.never_heard))
+
+    async def _watchdog(self) -> None:
+        period = self.notifier.watchdog_period_s
+        assert period is not None
+        while True:
+            self.notifier.watchdog()
+            await asyncio.sleep(period)
+
+    # --- one cycle --------------------------------------------------------------------------
+
+    def take_snapshot(self) -> Snapshot:
+        """One instant of every track, with the engagement bookkeeping applied."""
+        now = time.monotonic()
+        t_s = (now - (self._t0 or now)) * self.config.time_scale
+        snap, report = self.tracks.snapshot(now, t_s, self.done)
+        newly = {u.id for u in snap.own if u.id not in self.done}
+        newly = {uid for uid in newly if is_done(_own(snap, uid), snap, self.config.planner.rules)}
+        if newly:
+            for uid in sorted(newly):
+                log.info("%s: done (target struck or gone) at t=%.1f s", uid, t_s)
+            self.done |= newly
+            snap, report = self.tracks.snapshot(now, t_s, self.done)
+        self._report = report
+        return snap
+
+    async def _cycle(self, k: int, deadline: float) -> None:
+        loop = asyncio.get_running_loop()
+        bytes_before = self.link.bytes_sent()
+        started_unix = time.time()
+        snap = self.take_snapshot()
+        report = self._report
+        t_plan = time.perf_counter()
+        try:
+            plan = await loop.run_in_executor(self._executor, self.planner.step, snap)
+        except Exception:  # a planner bug must not stop the daemon; the vehicles fly on
+            log.exception("cycle %d: planning failed", k)
+            return
+        plan_ms = (time.perf_counter() - t_plan) * 1000.0
+        self.last_plan = plan
+        jobs, unchanged = self._submit(k, plan, started_unix)
+        t_up = time.perf_counter()
+        outcomes: list[UploadOutcome] = []
+        if jobs:
+            waiting = [j.done for j in jobs]
+            finished, _ = await asyncio.wait(waiting, timeout=max(0.0, deadline - loop.time()))
+            outcomes = [f.result() for f in finished if not f.cancelled()]
+        accepted = [o for o in outcomes if o.status == "accepted"]
+        upload_ms = (time.perf_counter() - t_up) * 1000.0 if accepted else None
+        if accepted and len(accepted) == len(jobs):
+            upload_ms = max(o.upload_ms for o in accepted)
+        r = plan.result
+        metrics = CycleMetrics(
+            cycle=k,
+            t_s=round(snap.t_s, 3),
+            started_unix=round(started_unix, 3),
+            plan_ms=round(plan_ms, 2),
+            upload_ms=None if upload_ms is None else round(upload_ms, 2),
+            planned=len(plan.plans),
+            uploaded=len(accepted),
+            unchanged=unchanged,
+            pending=len(jobs) - len(outcomes),
+            failed=sum(o.status in ("rejected", "timeout", "error") for o in outcomes),
+            retries=sum(o.retries for o in outcomes),
+            bytes_sent=self.link.bytes_sent() - bytes_before,
+            overrun_ms=round(max(0.0, loop.time() - deadline) * 1000.0, 1),
+            feasible=plan.feasible,
+            cost=None if r is None else round(float(r.cost), 5),
+            violation=None if r is None else round(float(r.violation), 5),
+            done=tuple(sorted(self.done)),
+            silent=report.silent_own,
+            dropped=report.dropped_enemies,
+        )
+        self.cycles.append(metrics)
+        self.cycle_count += 1
+        if report.silent_own:
+            log.warning(
+                "cycle %d: silent, left out of the plan: %s", k, ", ".join(report.silent_own)
+            )
+        if self.on_cycle is not None:
+            self.on_cycle(metrics)
+
+    def _submit(self, k: int, plan: CyclePlan, planned_at: float) -> tuple[list[UploadJob], int]:
+        c = self.config
+        loop = asyncio.get_running_loop()
+        jobs, unchanged = [], 0
+        for p in plan.plans:
+            up = self.uploaders[p.id]
+            if up.unchanged(p.waypoints):
+                up.counters.skipped_unchanged += 1
+                unchanged += 1
+                continue
+            items = mission_items(p.waypoints, c.origin, c.planner.altitude_m, c.home_at_seq0)
+            job = UploadJob(
+                k, p.waypoints, items, first_seq(c.home_at_seq0), planned_at, loop.create_future()
+            )
+            up.submit(job)
+            jobs.append(job)
+        return jobs, unchanged
+
+    # --- control socket ---------------------------------------------------------------------
+
+    def status(self) -> dict[str, Any]:
+        now = time.monotonic()
+        return {
+            "identity": asdict(self.config.identity),
+            "uptime_s": round(now - self._started, 1),
+            "dt_s": self.config.dt_s,
+            "time_scale": self.config.time_scale,
+            "autopilot_flavour": self.config.autopilot_flavour,
+            "cycles_run": self.cycle_count,
+            "overruns": self.overruns,
+            "loop_max_block_ms": round(self.probe.max_block_ms, 2),
+            "links": [
+                {"url": str(ep.endpoint), "local_port": ep.local_port, **asdict(ep.stats)}
+                for ep in self.link.endpoints
+                if ep.transport is not None
+            ],
+            "systems": [
+                {
+                    "sysid": s.sysid,
+                    "link": str(self.link.endpoints[s.endpoint].endpoint),
+                    "age_s": round(s.age_s(now), 3),
+                    "heartbeat_age_s": None
+                    if s.last_heartbeat is None
+                    else round(now - s.last_heartbeat, 3),
+                    "mav_type": s.mav_type,
+                    "autopilot": s.autopilot,
+                    "messages": s.messages,
+                }
+                for s in sorted(self.link.systems.values(), key=lambda s: s.sysid)
+            ],
+            "tracks": [asdict(a) for a in self.tracks.ages(now)],
+            "tracks_accepted": self.tracks.accepted,
+            "tracks_rejected": dict(self.tracks.rejected),
+            "done": sorted(self.done),
+            "last_cycles": [asdict(m) for m in self.cycles],
+            "uploads": {
+                uid: {**asdict(up.counters), "busy": up.busy, "last_error": up.last_error}
+                for uid, up in self.uploaders.items()
+            },
+        }
+
+    def missions(self) -> list[dict[str, Any]]:
+        out = []
+        for u in self.config.own:
+            held = self.uploaders[u.id].held
+            out.append(
+                {"id": u.id, "sysid": u.sysid, "mission": None if held is None else asdict(held)}
+            )
+        return out
+
+
+def _own(snap: Snapshot, uav_id: str) -> OwnState:
+    return next(u for u in snap.own if u.id == uav_id)
+
+
+async def run_daemon(config: Config) -> int:
+    """``planner-service run``: serve until SIGTERM/SIGINT; 0 on a clean stop, 1 if it cannot
+    start (a port or the control socket in use)."""
+    service = Service(config)
+    try:
+        await service.start()
+    except (OSError, ControlError) as exc:
+        log.error("cannot start: %s", exc)
+        return 1
+    stop = asyncio.Event()
+    loop = asyncio.get_running_loop()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        loop.add_signal_handler(sig, stop.set)
+    try:
+        await service.run(stop)
+    finally:
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            loop.remove_signal_handler(sig)
+        await service.stop()
+    return 0
