@@ -44,6 +44,6 @@ planner:                  # Table 2 and the decisions of DESIGN.md
   gamma: 1.0
   beta0: 1.0
   subgroup_fraction: 0.2  # C
-  d_near_m: 10.0          # d_near, as an RMS waypoint distance in metres (see firefly.py)
+  d_near: 10.0            # per mille of offset_bound_km, RMS over waypoints: 100 m here (firefly.py)
   offset_bound_km: 10.0
   weights: [0.2, 0.2, 0.3, 0.3]

@@ -1,24 +1,32 @@
 """`planner-service`: the command line.
 
-Subcommands: ``simulate`` (offline closed-loop engagement), ``convergence`` (Figure 7),
-``demo`` (the quick-start demonstration).
+Subcommands: ``run`` (the daemon), ``missions`` and ``status`` (ask the daemon, or the vehicles),
+``demo`` (the daemon against the bundled SITL, end to end), ``simulate`` (offline closed-loop
+engagement), ``convergence`` (Figure 7).
 """
 
 from __future__ import annotations
 
 import argparse
+import asyncio
 import json
+import logging
 import sys
 from collections.abc import Sequence
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from planner_service import report
+from planner_service import mission_view, report
+from planner_service.config import DEFAULT_CONTROL_SOCKET, load_config, parse_endpoint
+from planner_service.control import ControlError, request
+from planner_service.mavlink.mission_client import MissionError
 from swarm_common.scenario import ALGORITHMS, Scenario, load_scenario
 from swarm_common.yamlfields import ConfigError
 
 DEFAULT_SCENARIO = Path(__file__).resolve().parent.parent / "config" / "scenario-paper.yaml"
+DEFAULT_CONTROL = Path(DEFAULT_CONTROL_SOCKET)
+EXIT_FAILURE = 1
 EXIT_USAGE = 2
 
 
@@ -33,6 +41,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (OutputError, report.PlotUnavailable) as exc:
         print(f"planner-service: {exc}", file=sys.stderr)
         return EXIT_USAGE
+    except (ControlError, MissionError, OSError) as exc:
+        print(f"planner-service: {exc}", file=sys.stderr)
+        return EXIT_FAILURE
     except KeyboardInterrupt:
         print("planner-service: interrupted", file=sys.stderr)
         return 130
@@ -70,12 +81,65 @@ def _parser() -> argparse.ArgumentParser:
     conv.add_argument("--quiet", action="store_true", help="no progress lines")
     conv.set_defaults(handler=_cmd_convergence)
 
+    run = sub.add_parser(
+        "run",
+        help="the planner daemon: tracks in, missions out, every Δt",
+        description="Ingest own and enemy positions over MAVLink, plan every Δt and upload each "
+        "UAV's waypoints. SIGTERM/SIGINT stop it cleanly; under systemd (Type=notify) it sends "
+        "READY=1, WATCHDOG=1 and STOPPING=1.",
+    )
+    run.add_argument(
+        "--config", type=Path, required=True, help="service YAML (config/planner.yaml)"
+    )
+    run.set_defaults(handler=_cmd_run)
+
+    missions = sub.add_parser(
+        "missions",
+        help="the missions planned and uploaded, per UAV (or what the vehicles hold)",
+    )
+    missions.add_argument("--control", type=Path, default=DEFAULT_CONTROL, help="control socket")
+    missions.add_argument("--format", choices=("table", "json", "wpl"), default="table")
+    missions.add_argument(
+        "--from-vehicles",
+        metavar="URL",
+        help="download from the vehicles instead, over this MAVLink endpoint "
+        "(udpin:HOST:PORT or udpout:HOST:PORT, loopback)",
+    )
+    missions.add_argument(
+        "--sysid", type=_sysid, action="append", default=[], help="only this vehicle (repeat)"
+    )
+    missions.add_argument(
+        "--source-sysid",
+        type=_sysid,
+        default=246,
+        help="our sysid for --from-vehicles (default 246: not the daemon's 245)",
+    )
+    missions.set_defaults(handler=_cmd_missions)
+
+    status = sub.add_parser("status", help="links, track ages, last cycles' timings, uploads")
+    status.add_argument("--control", type=Path, default=DEFAULT_CONTROL, help="control socket")
+    status.add_argument("--json", action="store_true", help="the whole status as JSON")
+    status.set_defaults(handler=_cmd_status)
+
     demo = sub.add_parser(
         "demo",
-        help="the quick-start demonstration: the paper's engagement, offline",
+        help="end to end: the daemon against the bundled SITL, judged from the truth log",
+        description="Start uav-sim with the paper scenario on free loopback ports, run the "
+        "daemon against it until the sim's referee ends the engagement, and print the summary "
+        "an independent judge computes from the sim's truth log. Exit 0 only on success.",
     )
-    _engagement_args(demo)
-    demo.set_defaults(handler=_cmd_simulate)
+    demo.add_argument("--scenario", type=Path, default=DEFAULT_SCENARIO, help="scenario YAML")
+    demo.add_argument("--speed", type=_positive_float, default=4.0, help="sim speed-up (default 4)")
+    demo.add_argument("--algo", choices=ALGORITHMS, help="ifa or fa; default: scenario")
+    demo.add_argument("--seed", type=int, default=1, help="seed of the patrols and the optimiser")
+    demo.add_argument(
+        "--profile", choices=("spec", "px4", "ardupilot"), default="px4", help="SITL autopilot"
+    )
+    demo.add_argument("--json", type=Path, help="write the summary as JSON here")
+    demo.add_argument("--plot", type=Path, help="draw the flown engagement to this PNG")
+    demo.add_argument("--truth", type=Path, help="keep the sim's truth log (JSON lines) here")
+    demo.add_argument("--quiet", action="store_true", help="no progress lines")
+    demo.set_defaults(handler=_cmd_demo)
     return p
 
 
@@ -106,6 +170,13 @@ def _positive_float(text: str) -> float:
         raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
     if not value > 0 or value == float("inf"):
         raise argparse.ArgumentTypeError(f"must be a positive number, got {text}")
+    return value
+
+
+def _sysid(text: str) -> int:
+    value = _positive_int(text)
+    if value > 255:
+        raise argparse.ArgumentTypeError(f"a sysid is 1..255, got {value}")
     return value
 
 
@@ -193,6 +264,76 @@ def _cmd_convergence(args: argparse.Namespace) -> int:
         report.plot_convergence(runs, args.plot)
         print(f"plot written to {args.plot}")
     return 0
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from planner_service.service import run_daemon
+
+    config = load_config(args.config)
+    logging.basicConfig(
+        level=config.log_level_number,
+        format="%(asctime)s %(name)s %(levelname)s %(message)s",
+        stream=sys.stderr,
+    )
+    return asyncio.run(run_daemon(config))
+
+
+def _cmd_missions(args: argparse.Namespace) -> int:
+    if args.from_vehicles is not None:
+        from planner_service.config import Identity
+        from planner_service.vehicle_missions import download_missions
+
+        try:
+            endpoint = parse_endpoint(args.from_vehicles)
+        except ValueError as exc:
+            raise ConfigError("--from-vehicles", "", str(exc)) from None
+        held = asyncio.run(
+            download_missions(endpoint, args.sysid, Identity(args.source_sysid, 190))
+        )
+        missions = [mission_view.from_vehicle(sysid, items) for sysid, items in held.items()]
+    else:
+        missions = mission_view.from_service(request(args.control, "missions"))
+        if args.sysid:
+            missions = [m for m in missions if m.sysid in args.sysid]
+    if args.format == "json":
+        print(mission_view.as_json(missions))
+    elif args.format == "wpl":
+        print("\n".join(mission_view.as_wpl(m) for m in missions), end="")
+    else:
+        print(mission_view.as_table(missions))
+    return 0
+
+
+def _cmd_status(args: argparse.Namespace) -> int:
+    data = request(args.control, "status")
+    print(json.dumps(data, indent=2) if args.json else report.status_text(data))
+    return 0
+
+
+def _cmd_demo(args: argparse.Namespace) -> int:
+    from planner_service.demo import DemoOptions, run_demo
+
+    _check_writable(args.json, args.plot, args.truth)
+    if args.plot is not None:
+        report.require_matplotlib()
+    logging.basicConfig(
+        level=logging.WARNING, format="%(name)s %(levelname)s %(message)s", stream=sys.stderr
+    )
+    options = DemoOptions(
+        scenario=args.scenario,
+        speed=args.speed,
+        algorithm=args.algo,
+        seed=args.seed,
+        profile=args.profile,
+        truth=args.truth,
+        plot=args.plot,
+        quiet=args.quiet,
+    )
+    summary = asyncio.run(run_demo(options))
+    print(report.engagement_text(summary))
+    if args.json is not None:
+        _write_json(args.json, summary)
+    return 0 if summary["outcome"] == "success" and summary.get("judge_agrees", True) else 1
 
 
 if __name__ == "__main__":

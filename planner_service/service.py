@@ -45,6 +45,8 @@ log = logging.getLogger("planner-service")
 KEPT_CYCLES = 20
 LOOP_PROBE_S = 0.005
 WAIT_LOG_EVERY_S = 5.0
+UPLOAD_WAIT_MARGIN_S = 0.01
+"""A cycle stops waiting for its uploads this long before Δt ends; they go on in the background."""
 
 
 @dataclass(frozen=True)
@@ -251,7 +253,8 @@ class Service:
         outcomes: list[UploadOutcome] = []
         if jobs:
             waiting = [j.done for j in jobs]
-            finished, _ = await asyncio.wait(waiting, timeout=max(0.0, deadline - loop.time()))
+            budget = max(0.0, deadline - loop.time() - UPLOAD_WAIT_MARGIN_S)
+            finished, _ = await asyncio.wait(waiting, timeout=budget)
             outcomes = [f.result() for f in finished if not f.cancelled()]
         accepted = [o for o in outcomes if o.status == "accepted"]
         upload_ms = (time.perf_counter() - t_up) * 1000.0 if accepted else None

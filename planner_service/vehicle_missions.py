@@ -22,12 +22,12 @@ DISCOVERY_S = 3.0
 async def download_missions(
     endpoint: Endpoint,
     sysids: Sequence[int],
-    identity: Identity = Identity(246, 190),
+    identity: Identity | None = None,
     timing: LinkConfig | None = None,
     discovery_s: float = DISCOVERY_S,
 ) -> dict[int, list[MissionItemInt]]:
     """sysid -> items; raises MissionError for a vehicle that does not answer."""
-    link = Link((endpoint,), identity)
+    link = Link((endpoint,), identity or Identity(246, 190))
     await link.open()
     try:
         wanted = list(sysids) or await _discover(link, discovery_s)

@@ -14,7 +14,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import IO
 
-from sim.world import Aircraft, wrap_pi
+from sim.world import TICK_S, Aircraft, wrap_pi
 from swarm_common.scenario import Scenario
 
 
@@ -35,6 +35,11 @@ class TruthLog:
                 "enemy_missile_range_km": r.enemy_missile_range_km,
                 "strike_range_km": r.strike_range_km,
                 "min_separation_km": r.min_separation_km,
+                "max_yaw_deg": r.max_yaw_deg,
+                "min_segment_km": r.min_segment_km,
+                "speed_mps": s.speed_mps,
+                "max_time_s": s.max_time_s,
+                "tick_s": TICK_S,
                 "area_half_width_km": s.area_half_width_km,
                 "own": [{"id": o.id, "sysid": o.sysid, "target": o.target} for o in s.own],
                 "enemies": [{"id": e.id, "sysid": e.sysid} for e in s.enemies],

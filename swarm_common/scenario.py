@@ -76,7 +76,7 @@ class PlannerParams:
     alpha: float = 0.05  # random step (eq. 15) as a fraction of the offset bound
     alpha_damping: float = 0.97  # alpha_k = alpha * damping**k
     subgroup_fraction: float = 0.2  # C
-    d_near_m: float = 10.0  # RMS waypoint distance between two plans, metres
+    d_near: float = 10.0  # per mille of offset_bound_km, RMS over waypoints (firefly.py)
     offset_bound_km: float = 10.0  # |y'_k| <= bound
     weights: tuple[float, float, float, float] = (0.2, 0.2, 0.3, 0.3)
     separation: str = "time_sync"
@@ -255,7 +255,7 @@ def _read_planner(f: Fields) -> PlannerParams:
         alpha=f.number("alpha", d.alpha, lo=0.0, hi=1.0),
         alpha_damping=f.number("alpha_damping", d.alpha_damping, lo=0.0, lo_open=True, hi=1.0),
         subgroup_fraction=f.number("subgroup_fraction", d.subgroup_fraction, lo=0.0, hi=1.0),
-        d_near_m=f.number("d_near_m", d.d_near_m, lo=0.0),
+        d_near=f.number("d_near", d.d_near, lo=0.0, hi=2000.0),
         offset_bound_km=f.number("offset_bound_km", d.offset_bound_km, lo=0.0, lo_open=True),
         weights=weights,
         separation=f.string("separation", d.separation, choices=SEPARATION_MODES),

@@ -25,10 +25,12 @@ Improved FA, subgroup re-initialisation (4.2.1): on the positions the last move 
 firefly i counts the others within d_near; if that count exceeds n·C, i and those neighbours
 are re-drawn uniformly (in the iteration that follows, in place of their move, so that one
 distance matrix per iteration serves both this check and the attraction).
-d_near is an RMS waypoint distance in metres (|x_i - x_j| / sqrt(D), x in km): Table 2's
-d_near = 10 then reads "plans whose waypoints differ by 10 m RMS are the same plan". Read as
-km (or as raw unit distance) every pair of fireflies is "near" and the swarm is re-drawn every
-iteration, so it never converges.
+d_near is compared with r_ij itself, in per mille: Table 2's d_near = 10 is r_ij < 0.01, i.e.
+plans whose waypoints differ by less than 1 % of the offset bound RMS (100 m for the paper's
+10 km) count as one. Read as km, or as a raw distance, every pair of fireflies is "near" and
+the swarm is re-drawn every iteration, so it never converges; read as 10 m the subgroups
+dissolve too late to matter (t = 0 subproblem, 20 seeds: median 1.2 % above the best-known
+against 0.7 % at 100 m; `planner-service convergence`).
 
 Elitism. The brightest firefly has no brighter neighbour; its random move (eq. 15) is kept only
 if it is better, so the best plan stays in the swarm, and it is never re-initialised. The best
@@ -60,7 +62,7 @@ class FireflySettings:
     alpha: float = 0.05
     alpha_damping: float = 0.97
     subgroup_fraction: float = 0.2  # C
-    d_near_m: float = 10.0
+    d_near: float = 10.0  # per mille of the bound, see the module docstring
 
     def __post_init__(self) -> None:
         if self.variant not in VARIANTS:
@@ -157,7 +159,7 @@ class FireflyOptimizer:
         best = int(order[0])
         best_u, best_cost, best_viol = u[best].copy(), float(cost[best]), float(viol[best])
         hist_c, hist_v = [best_cost], [best_viol]
-        d_near_unit = s.d_near_m / 1000.0 / bound
+        d_near_unit = s.d_near / 1000.0  # r_ij is already relative to the bound
         reinitialised = 0
         rows = np.arange(n)
         gamma_r = np.float32(s.gamma)

@@ -79,7 +79,7 @@ def settings_from(params: PlannerParams, variant: str | None = None) -> FireflyS
         alpha=params.alpha,
         alpha_damping=params.alpha_damping,
         subgroup_fraction=params.subgroup_fraction,
-        d_near_m=params.d_near_m,
+        d_near=params.d_near,
     )
 
 

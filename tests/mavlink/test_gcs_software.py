@@ -15,16 +15,16 @@ from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from pathlib import Path
 
+# MAVSDK and MAVProxy are dev dependencies: a missing one is a broken install, not a skip.
+import mavsdk.asyncio as mavsdk
 import pytest
 from conftest import PAPER
+from mavsdk.asyncio.plugins.mission_raw import MissionRawAsync
+from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
+from mavsdk.plugins.mission_raw import MissionItem, MissionRawResult
 
 from swarm_common import geo
 from swarm_common.scenario import load_scenario
-
-mavsdk = pytest.importorskip("mavsdk.asyncio")
-from mavsdk.asyncio.plugins.mission_raw import MissionRawAsync  # noqa: E402
-from mavsdk.asyncio.plugins.telemetry import TelemetryAsync  # noqa: E402
-from mavsdk.plugins.mission_raw import MissionItem, MissionRawResult  # noqa: E402
 
 SIM = [sys.executable, "-c", "import sys; from sim.cli import main; sys.exit(main())"]
 
@@ -152,7 +152,8 @@ class MavProxy:
 
 @pytest.mark.parametrize("profile", ["spec", "px4", "ardupilot"])
 async def test_mavproxy_wp_list_set_clear(profile: str, tmp_path: Path) -> None:
-    pytest.importorskip("MAVProxy")
+    import MAVProxy  # noqa: F401  (the mavproxy.py script below comes with it)
+
     port = free_udp_port()
     wpl = tmp_path / "mission.txt"
     wpl.write_text(WPL)

@@ -1,0 +1,223 @@
+"""An independent judge: the engagement's verdict recomputed from the truth log alone.
+
+It reads the JSON lines the SITL wrote (``sim/truth.py``) and applies the referee's rules
+(``sim/referee.py``, DESIGN.md decisions 1 and 9) to the flown tracks, without the sim's objects
+or its own strike/end events: a strike when an own UAV is within ``strike_range_km`` of its target
+while that target is still flying; a UAV lost inside ``enemy_missile_range_km`` of an enemy
+still flying; the end when all strikes are done, a UAV is lost, or ``max_time_s`` is reached.
+Constraint violations are counted as episodes (entering the violated state), as the referee counts
+them: threat (eq. 5), separation (eq. 6), yaw over any S_min of track (eq. 1-2), boundary (eq. 3).
+
+The sim's own events are read too, only to say whether judge and referee agree.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections import deque
+from dataclasses import dataclass, field
+from itertools import pairwise
+from pathlib import Path
+from typing import Any
+
+VIOLATION_KINDS = ("threat", "separation", "yaw", "boundary")
+YAW_TOLERANCE_DEG = 0.01
+"""Truth headings are rounded to 1e-4 deg; a 25-tick window can gather 0.0025 deg of rounding."""
+
+
+@dataclass
+class Judgement:
+    outcome: str  # success | lost | timeout | running (the log ends before the engagement)
+    engagement_time_s: float
+    strike_time_s: dict[str, float | None]
+    violations: dict[str, int]
+    lost: list[str]
+    min_threat_distance_km: float
+    min_separation_km: float
+    max_turn_deg: float
+    sim_outcome: str | None = None  # the referee's "end" event, for comparison
+    sim_strike_time_s: dict[str, float] = field(default_factory=dict)
+    tracks: dict[str, list[tuple[float, float, float]]] = field(default_factory=dict)
+
+    @property
+    def agrees_with_sim(self) -> bool:
+        strikes = {k: v for k, v in self.strike_time_s.items() if v is not None}
+        return self.sim_outcome == self.outcome and strikes == self.sim_strike_time_s
+
+    def summary(self) -> dict[str, Any]:
+        """The keys of the offline ``simulate`` summary that a truth log can answer."""
+        return {
+            "outcome": self.outcome,
+            "engagement_time_s": self.engagement_time_s,
+            "strike_time_s": self.strike_time_s,
+            "violations": self.violations,
+            "lost": self.lost,
+            "min_threat_distance_km": round(self.min_threat_distance_km, 4),
+            "min_separation_km": round(self.min_separation_km, 4),
+            "max_turn_deg": round(self.max_turn_deg, 3),
+        }
+
+
+@dataclass
+class _State:
+    t: float
+    pos: dict[str, tuple[float, float]]
+    heading_deg: dict[str, float]
+
+
+class TruthJudge:
+    def __init__(self, scenario: dict[str, Any]) -> None:
+        self.s = scenario
+        self.own = [o["id"] for o in scenario["own"]]
+        self.target = {o["id"]: o["target"] for o in scenario["own"]}
+        self.enemies = [e["id"] for e in scenario["enemies"]]
+        self.done: set[str] = set()
+        self.struck: set[str] = set()
+        self.strike_time: dict[str, float | None] = dict.fromkeys(self.own)
+        self.lost: list[str] = []
+        self.outcome = "running"
+        self.t = 0.0
+        self.end_time = 0.0
+        self.violations = dict.fromkeys(VIOLATION_KINDS, 0)
+        self._in_violation: set[tuple[str, ...]] = set()
+        self.min_threat = math.inf
+        self.min_sep = math.inf
+        self.max_turn = 0.0
+        window = max(
+            1,
+            round(scenario["min_segment_km"] * 1000.0 / scenario["speed_mps"] / scenario["tick_s"]),
+        )
+        self._window = window
+        self._headings: dict[str, deque[float]] = {}
+
+    def first(self, st: _State) -> None:
+        self._headings = {u: deque([st.heading_deg[u]], maxlen=self._window + 1) for u in self.own}
+
+    def judge(self, st: _State) -> None:
+        if self.outcome != "running":
+            return
+        s, t = self.s, st.t
+        self.t = t
+        for u in self.own:
+            tgt = self.target[u]
+            hunting = u not in self.done and tgt not in self.struck
+            if hunting and _dist(st.pos[u], st.pos[tgt]) <= s["strike_range_km"]:
+                self.done.add(u)
+                self.struck.add(tgt)
+                self.strike_time[u] = round(t, 3)
+        for u in self.own:
+            for e in self.enemies:
+                if (
+                    e not in self.struck
+                    and _dist(st.pos[u], st.pos[e]) <= s["enemy_missile_range_km"]
+                ):
+                    self.lost.append(u)
+                    break
+        self._constraints(st)
+        if self.lost:
+            self._end("lost", t)
+        elif len(self.done) == len(self.own):
+            self._end("success", t)
+        elif t + 1e-9 >= s["max_time_s"]:
+            self._end("timeout", t)
+
+    def _end(self, outcome: str, t: float) -> None:
+        self.outcome, self.end_time = outcome, t
+
+    def _flag(self, key: tuple[str, ...], violated: bool) -> None:
+        if violated and key not in self._in_violation:
+            self.violations[key[0]] += 1
+            self._in_violation.add(key)
+        elif not violated:
+            self._in_violation.discard(key)
+
+    def _constraints(self, st: _State) -> None:
+        s = self.s
+        half = s["area_half_width_km"]
+        for u in self.own:
+            for e in self.enemies:
+                if e not in self.struck and e != self.target[u]:
+                    d = _dist(st.pos[u], st.pos[e])
+                    self.min_threat = min(self.min_threat, d)
+                    self._flag(("threat", u, e), d < s["threat_radius_km"])
+            x, y = st.pos[u]
+            self._flag(("boundary", u), abs(x) > half or abs(y) > half)
+            hist = self._headings[u]
+            hist.append(st.heading_deg[u])
+            turn = abs(sum(_wrap_deg(b - a) for a, b in pairwise(hist)))
+            self.max_turn = max(self.max_turn, turn)
+            self._flag(("yaw", u), turn > s["max_yaw_deg"] + YAW_TOLERANCE_DEG)
+        for i, a in enumerate(self.own):
+            for b in self.own[i + 1 :]:
+                d = _dist(st.pos[a], st.pos[b])
+                self.min_sep = min(self.min_sep, d)
+                self._flag(("separation", a, b), d < s["min_separation_km"])
+
+
+def judge_truth(path: str | Path) -> Judgement:
+    """Read a truth log and judge it; raises ValueError if it is not one."""
+    judge: TruthJudge | None = None
+    sim_outcome: str | None = None
+    sim_strikes: dict[str, float] = {}
+    tracks: dict[str, list[tuple[float, float, float]]] = {}
+    first = True
+    with open(path, encoding="utf-8") as f:
+        for n, line in enumerate(f, 1):
+            if not line.strip():
+                continue
+            try:
+                rec = json.loads(line)
+            except ValueError as exc:
+                if line.endswith("\n"):
+                    raise ValueError(f"{path}:{n}: not JSON") from exc
+                break  # the last line of a log whose writer was stopped mid-write
+            kind = rec.get("type")
+            if kind == "scenario":
+                judge = TruthJudge(rec)
+            elif kind == "state":
+                if judge is None:
+                    raise ValueError(f"{path}:{n}: state before the scenario record")
+                st = _state(rec)
+                for aid, (x, y) in st.pos.items():
+                    tracks.setdefault(aid, []).append((st.t, x, y))
+                if first:
+                    judge.first(st)
+                    first = False
+                else:
+                    judge.judge(st)
+            elif kind == "event" and rec.get("event") == "end":
+                sim_outcome = rec.get("outcome")
+            elif kind == "event" and rec.get("event") == "strike":
+                sim_strikes[rec["id"]] = rec["t"]
+    if judge is None:
+        raise ValueError(f"{path}: no scenario record: not a truth log")
+    return Judgement(
+        outcome=judge.outcome,
+        engagement_time_s=round(judge.end_time if judge.outcome != "running" else judge.t, 3),
+        strike_time_s=judge.strike_time,
+        violations=judge.violations,
+        lost=judge.lost,
+        min_threat_distance_km=judge.min_threat,
+        min_separation_km=judge.min_sep,
+        max_turn_deg=judge.max_turn,
+        sim_outcome=sim_outcome,
+        sim_strike_time_s=sim_strikes,
+        tracks=tracks,
+    )
+
+
+def _state(rec: dict[str, Any]) -> _State:
+    pos, heading = {}, {}
+    for a in rec["aircraft"]:
+        pos[a["id"]] = (float(a["x_km"]), float(a["y_km"]))
+        heading[a["id"]] = float(a["heading_deg"])
+    return _State(float(rec["t"]), pos, heading)
+
+
+def _dist(a: tuple[float, float], b: tuple[float, float]) -> float:
+    return math.hypot(a[0] - b[0], a[1] - b[1])
+
+
+def _wrap_deg(a: float) -> float:
+    return (a + 180.0) % 360.0 - 180.0
