@@ -7,6 +7,7 @@ after every iteration.
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 
@@ -50,7 +51,8 @@ class ConvergenceRun:
 
     def to_json(self) -> dict[str, object]:
         costs = self.costs
-        with np.errstate(all="ignore"):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN columns: nobody feasible
             curves = {
                 "median": _nan_list(np.nanmedian(costs, axis=0)),
                 "p10": _nan_list(np.nanpercentile(costs, 10, axis=0)),

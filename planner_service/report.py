@@ -167,75 +167,44 @@ def _position_at(track: list[tuple[float, float, float]], t: float) -> tuple[flo
     return track[-1][1], track[-1][2]
 
 
-def plot_convergence(
-    runs: dict[str, ConvergenceRun], path: Path
-) -> None:  # pragma: no cover - drawing
-    """Figure 7: median best cost per iteration, 10-90 % band, feasible iterations only."""
+def plot_convergence(runs: dict[str, ConvergenceRun], path: Path) -> None:  # pragma: no cover
+    """Figure 7: best-so-far violation (top) and cost of the feasible runs (bottom) per
+    iteration, median and 10-90 % band over the seeds."""
     require_matplotlib()
+    import warnings
+
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     import numpy as np
 
-    fig, ax = plt.subplots(figsize=(8, 5))
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(8, 8), sharex=True)
     for algo, run in runs.items():
+        viol = np.array([r.history_violation for r in run.results])
         costs = run.costs
-        with np.errstate(all="ignore"):
+        it = np.arange(costs.shape[1])
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            top.plot(it, np.median(viol, axis=0), label=f"{algo.upper()}")
+            top.fill_between(
+                it, np.percentile(viol, 10, axis=0), np.percentile(viol, 90, axis=0), alpha=0.2
+            )
             med = np.nanmedian(costs, axis=0)
             lo, hi = np.nanpercentile(costs, 10, axis=0), np.nanpercentile(costs, 90, axis=0)
-        it = np.arange(costs.shape[1])
-        ax.plot(it, med, label=f"{algo.upper()} median ({len(run.results)} seeds)")
-        ax.fill_between(it, lo, hi, alpha=0.2)
-    ax.set_xlabel("iteration")
-    ax.set_ylabel("best cost F (eq. 9), feasible runs")
-    ax.set_title("t = 0 subproblem: FA vs improved FA")
-    ax.legend()
-    ax.grid(alpha=0.3)
+        feasible = np.isfinite(costs).mean(axis=0)
+        shown = feasible >= 0.5  # a median of feasible runs only where most are feasible
+        bottom.plot(it[shown], med[shown], label=f"{algo.upper()} ({len(run.results)} seeds)")
+        bottom.fill_between(it[shown], lo[shown], hi[shown], alpha=0.2)
+    top.set_ylabel("best-so-far total violation")
+    top.set_yscale("symlog", linthresh=1e-3)
+    top.set_title("t = 0 subproblem: FA vs improved FA")
+    top.legend()
+    bottom.set_xlabel("iteration")
+    bottom.set_ylabel("best cost F (eq. 9), where >= 50 % of runs are feasible")
+    bottom.legend()
+    for ax in (top, bottom):
+        ax.grid(alpha=0.3)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
-
-
-def status_text(s: dict[str, Any]) -> str:
-    """``planner-service status``: the daemon's links, tracks, last cycles and upload counters."""
-    ident = s["identity"]
-    lines = [
-        f"planner-service {ident['sysid']}/{ident['compid']}, up {s['uptime_s']:.0f} s, "
-        f"Δt {s['dt_s']:g} s (time scale {s['time_scale']:g}), {s['autopilot_flavour']}, "
-        f"{s['cycles_run']} cycles, {s['overruns']} overruns, "
-        f"loop max block {s['loop_max_block_ms']:.1f} ms",
-        "links:",
-    ]
-    for link in s["links"]:
-        lines.append(
-            f"  {link['url']} (port {link['local_port']}): in {link['messages_in']} msgs, "
-            f"{link['malformed']} malformed; out {link['datagrams_out']} datagrams, "
-            f"{link['bytes_out']} bytes"
-        )
-    lines.append("tracks:")
-    for t in s["tracks"]:
-        age = "never heard" if t["age_s"] is None else f"{t['age_s']:.2f} s ({t['source']})"
-        lines.append(f"  {t['id']:<8} {age}")
-    if s["tracks_rejected"]:
-        lines.append(
-            "rejected reports: " + ", ".join(f"{k} {v}" for k, v in s["tracks_rejected"].items())
-        )
-    lines.append(f"done: {', '.join(s['done']) or '-'}")
-    lines.append("last cycles:")
-    for c in s["last_cycles"][-5:]:
-        up = "-" if c["upload_ms"] is None else f"{c['upload_ms']:.1f}"
-        lines.append(
-            f"  #{c['cycle']:<5} t={c['t_s']:7.1f}s plan {c['plan_ms']:6.1f} ms, upload {up} ms, "
-            f"uploaded {c['uploaded']}/{c['planned']} (unchanged {c['unchanged']}, pending "
-            f"{c['pending']}), retries {c['retries']}, {c['bytes_sent']} B"
-        )
-    lines.append("uploads:")
-    for uid, u in s["uploads"].items():
-        lines.append(
-            f"  {uid:<8} accepted {u['accepted']}, rejected {u['rejected']}, timeouts "
-            f"{u['timeouts']}, superseded {u['superseded']}, unchanged {u['skipped_unchanged']}, "
-            f"retries {u['retries']}"
-            + (f", last error: {u['last_error']}" if u["last_error"] else "")
-        )
-    return "\n".join(lines)

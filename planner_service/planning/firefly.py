@@ -43,6 +43,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from planner_service.planning.equal_step import FloatArray
 
@@ -147,6 +148,19 @@ class FireflyOptimizer:
         initial: FloatArray | None = None,
     ) -> OptimResult:
         """Run t_max iterations. ``initial`` (k, D) km seeds the first k fireflies."""
+        # One BLAS thread: the products here are small, and a second OpenBLAS thread only
+        # fights the main one for the core (N = 16: 1.4 s a cycle with it, 0.4 s without).
+        with threadpool_limits(limits=1, user_api="blas"):
+            return self._minimize(objective, dimension, bound, rng, initial)
+
+    def _minimize(
+        self,
+        objective: Objective,
+        dimension: int,
+        bound: float,
+        rng: np.random.Generator,
+        initial: FloatArray | None,
+    ) -> OptimResult:
         s = self.settings
         n, d = s.population, dimension
         u = rng.uniform(-1.0, 1.0, size=(n, d))
