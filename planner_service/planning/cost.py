@@ -247,6 +247,11 @@ def breakdown(problem: HorizonProblem, offsets: FloatArray) -> PlanBreakdown:
     )
 
 
+def _total(x: FloatArray) -> FloatArray:
+    """Sum over every axis but the last (the population): one contiguous reduction."""
+    return np.add.reduce(x.reshape(-1, x.shape[-1]), axis=0)
+
+
 def _min_or_inf(values: FloatArray) -> float:
     return float(np.min(values)) if values.size else float("inf")
 
@@ -311,7 +316,9 @@ class _Paths:
     def segment_times(self) -> tuple[FloatArray, FloatArray]:
         """Start and end time of every segment flown at the common speed from t = 0."""
         dur = self.length * (1.0 / self.p.speed_kmps)
-        end = np.cumsum(dur, axis=0)
+        # A running sum over the few segments as one small product: numpy's cumsum over a
+        # leading axis is several times slower at this size.
+        end = (self.c.cumulative @ dur.reshape(dur.shape[0], -1)).reshape(dur.shape)
         return end - dur, end
 
     def threat_distance(self) -> FloatArray:
@@ -402,7 +409,7 @@ class _Paths:
             return np.zeros(self.px.shape[-1], dtype=self.px.dtype)
         dx, dy = self._same_index_deltas()
         inv = 1.0 / np.sqrt(np.maximum(dx * dx + dy * dy, TINY))
-        return (2.0 * self.p.limits.min_separation_km) * inv.sum(axis=(0, 1))
+        return (2.0 * self.p.limits.min_separation_km) * _total(inv)
 
     # -- all terms ---------------------------------------------------------------------------
     def terms(self) -> Terms:
@@ -412,15 +419,15 @@ class _Paths:
         turns = self.turns()
         yaw = turns[1:]
         judged = turns if p.constrain_initial_turn else yaw
-        yaw_excess = np.maximum(judged - lim.max_yaw_rad, 0.0).sum(axis=(0, 1))
+        yaw_excess = _total(np.maximum(judged - lim.max_yaw_rad, 0.0))
         length = self.length if c.all_active else self.length * c.seg_active
         segment_excess = np.maximum(lim.min_segment_km - length, 0.0)
         if not c.all_active:
             segment_excess *= c.segment_checked
         if p.threat_lists.mask.any():
             d = self.threat_distance()
-            threat = (c.threat_radius / np.maximum(d, TINY)).sum(axis=(0, 1, 2))
-            threat_excess = np.maximum(c.threat_radius - d, 0.0).sum(axis=(0, 1, 2))
+            threat = _total(c.threat_radius / np.maximum(d, TINY))
+            threat_excess = _total(np.maximum(c.threat_radius - d, 0.0))
         else:
             threat = threat_excess = zeros
         if p.pairs[0].size:
@@ -435,15 +442,15 @@ class _Paths:
         if not c.all_active:
             out *= c.active
         return Terms(
-            yaw=w_yaw * yaw.sum(axis=(0, 1)),
-            length=w_len * length.sum(axis=(0, 1)),
+            yaw=w_yaw * _total(yaw),
+            length=w_len * _total(length),
             threat=w_threat * threat,
             separation=w_sep * sep_cost,
             yaw_violation=yaw_excess,
-            segment_violation=segment_excess.sum(axis=(0, 1)),
+            segment_violation=_total(segment_excess),
             threat_violation=threat_excess,
             separation_violation=sep_excess,
-            boundary_violation=out.sum(axis=(0, 1, 2)),
+            boundary_violation=_total(out),
         )
 
 
@@ -463,6 +470,7 @@ class _Consts:
     threat_pos: FloatArray  # (2, K', S, N, n)
     threat_vel: FloatArray
     threat_radius: FloatArray  # r_j, zero on padding and unused segments
+    cumulative: FloatArray  # (S, S) lower-triangular ones: running sum over segments
     lookahead_segments: int
     fixed_lines: FloatArray  # (6, S, F, n): c_x, c_y, w_x, w_y, t0, t1 of fixed tracks
     fixed_x: FloatArray  # (m, F, n) fixed tracks' points at the waypoint indices
@@ -504,6 +512,7 @@ class _Consts:
             threat_pos=np.stack([per_threat(tl.x), per_threat(tl.y)]),
             threat_vel=np.stack([per_threat(tl.vx), per_threat(tl.vy)]),
             threat_radius=per_threat(tl.radius) * full(seg_active)[None],
+            cumulative=np.tril(np.ones((f.m + 1, f.m + 1), dtype=dt)),
             lookahead_segments=_segments_in_lookahead(p, f.m + 1),
             fixed_lines=full(np.stack(_fixed_segments(fx, fy, p.speed_kmps)).transpose(0, 2, 1)),
             fixed_x=full(fx[:, 1:-1].T),

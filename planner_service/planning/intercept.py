@@ -78,12 +78,19 @@ def first_reach(
     lo, hi = float(tau[k - 1]), float(tau[k])
     for _ in range(30):  # bisection to ~1e-9 s: the root is bracketed and g is continuous
         mid = 0.5 * (lo + hi)
-        mx, my = predicted_position(target, target_vel, np.array(mid), half_width)
-        if math.hypot(float(mx) - origin[0], float(my) - origin[1]) - speed * mid - reach <= 0:
+        mx = _fold1(target[0] + target_vel[0] * mid, half_width)
+        my = _fold1(target[1] + target_vel[1] * mid, half_width)
+        if math.hypot(mx - origin[0], my - origin[1]) - speed * mid - reach <= 0:
             hi = mid
         else:
             lo = mid
     return hi
+
+
+def _fold1(x: float, half: float) -> float:
+    """``fold`` for one float, without numpy's per-call cost inside the bisection."""
+    y = (x + half) % (4.0 * half)
+    return (y if y <= 2.0 * half else 4.0 * half - y) - half
 
 
 def aim_point(
