@@ -9,8 +9,8 @@ decision buys.
 from __future__ import annotations
 
 import argparse
-import math
 import json
+import math
 import sys
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import fields, replace

@@ -17,7 +17,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from planner_service import mission_view, report
+from planner_service import mission_view, report, status_view
 from planner_service.config import DEFAULT_CONTROL_SOCKET, load_config, parse_endpoint
 from planner_service.control import ControlError, request
 from planner_service.mavlink.mission_client import MissionError
@@ -306,7 +306,7 @@ def _cmd_missions(args: argparse.Namespace) -> int:
 
 def _cmd_status(args: argparse.Namespace) -> int:
     data = request(args.control, "status")
-    print(json.dumps(data, indent=2) if args.json else report.status_text(data))
+    print(json.dumps(data, indent=2) if args.json else status_view.status_text(data))
     return 0
 
 

@@ -198,6 +198,7 @@ def plot_convergence(runs: dict[str, ConvergenceRun], path: Path) -> None:  # pr
         bottom.fill_between(it[shown], lo[shown], hi[shown], alpha=0.2)
     top.set_ylabel("best-so-far total violation")
     top.set_yscale("symlog", linthresh=1e-3)
+    top.set_ylim(bottom=0.0)
     top.set_title("t = 0 subproblem: FA vs improved FA")
     top.legend()
     bottom.set_xlabel("iteration")

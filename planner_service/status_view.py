@@ -1,0 +1,47 @@
+"""``planner-service status`` as text: links, track ages, last cycles and upload counters."""
+
+from __future__ import annotations
+
+from typing import Any
+
+
+def status_text(s: dict[str, Any]) -> str:
+    ident = s["identity"]
+    lines = [
+        f"planner-service {ident['sysid']}/{ident['compid']}, up {s['uptime_s']:.0f} s, "
+        f"Δt {s['dt_s']:g} s (time scale {s['time_scale']:g}), {s['autopilot_flavour']}, "
+        f"{s['cycles_run']} cycles, {s['overruns']} overruns, "
+        f"loop max block {s['loop_max_block_ms']:.1f} ms",
+        "links:",
+    ]
+    for link in s["links"]:
+        lines.append(
+            f"  {link['url']} (port {link['local_port']}): in {link['messages_in']} msgs, "
+            f"{link['malformed']} malformed; out {link['datagrams_out']} datagrams, "
+            f"{link['bytes_out']} bytes"
+        )
+    lines.append("tracks:")
+    for t in s["tracks"]:
+        age = "never heard" if t["age_s"] is None else f"{t['age_s']:.2f} s ({t['source']})"
+        lines.append(f"  {t['id']:<8} {age}")
+    if s["tracks_rejected"]:
+        rejected = ", ".join(f"{k} {v}" for k, v in s["tracks_rejected"].items())
+        lines.append(f"rejected reports: {rejected}")
+    lines.append(f"done: {', '.join(s['done']) or '-'}")
+    lines.append("last cycles:")
+    for c in s["last_cycles"][-5:]:
+        up = "-" if c["upload_ms"] is None else f"{c['upload_ms']:.1f}"
+        lines.append(
+            f"  #{c['cycle']:<5} t={c['t_s']:7.1f}s plan {c['plan_ms']:6.1f} ms, upload {up} ms, "
+            f"uploaded {c['uploaded']}/{c['planned']} (unchanged {c['unchanged']}, pending "
+            f"{c['pending']}), retries {c['retries']}, {c['bytes_sent']} B"
+        )
+    lines.append("uploads:")
+    for uid, u in s["uploads"].items():
+        error = f", last error: {u['last_error']}" if u["last_error"] else ""
+        lines.append(
+            f"  {uid:<8} accepted {u['accepted']}, rejected {u['rejected']}, timeouts "
+            f"{u['timeouts']}, superseded {u['superseded']}, unchanged {u['skipped_unchanged']}, "
+            f"retries {u['retries']}{error}"
+        )
+    return "\n".join(lines)
