@@ -22,6 +22,7 @@ from swarm_common.scenario import (
     read_planner_params,
     read_rules,
 )
+from swarm_common.signing import KeyFileError, Signing, load_key
 from swarm_common.yamlfields import ConfigError, Fields, load_yaml_mapping
 
 FLAVOURS = ("px4", "generic", "ardupilot")
@@ -106,6 +107,7 @@ class Config:
     control_socket: Path
     log_level: str
     time_scale: float = 1.0  # vehicle seconds per wall second: 1 for aircraft, --speed for SITL
+    signing: Signing | None = None  # MAVLink 2 signing on every link (key read at load time)
 
     @property
     def home_at_seq0(self) -> bool:
@@ -140,6 +142,7 @@ def load_config(path: str | Path) -> Config:
         control_socket=Path(f.string("control_socket", DEFAULT_CONTROL_SOCKET)),
         log_level=f.string("log_level", "INFO", choices=LOG_LEVELS),
         time_scale=f.number("time_scale", 1.0, lo=0.0, lo_open=True, hi=1000.0),
+        signing=_read_signing(f.section("signing", required=False), Path(path)),
     )
     f.reject_unknown()
     _check_identities(config, path)
@@ -261,6 +264,23 @@ def _read_planner(f: Fields, config_path: Path) -> PlannerConfig:
     )
     f.reject_unknown()
     return planner
+
+
+def _read_signing(f: Fields, config_path: Path) -> Signing | None:
+    """``signing: {key_file, require}``; no section (or no key_file) means no signing."""
+    if not f.has("key_file"):
+        if f.has("require"):
+            raise f.error("require", "needs signing.key_file (the shared 32-byte key)")
+        f.reject_unknown()
+        return None
+    key_file = config_path.parent / f.string("key_file")
+    require = f.boolean("require", True)
+    f.reject_unknown()
+    try:
+        key = load_key(key_file)
+    except KeyFileError as exc:
+        raise f.error("key_file", str(exc)) from None
+    return Signing(key, require=require)
 
 
 def _read_tracks(f: Fields) -> TrackLimits:

@@ -101,7 +101,7 @@ class Service:
 
     def __post_init__(self) -> None:
         c = self.config
-        self.link = Link(tuple(lc.endpoint for lc in c.links), c.identity)
+        self.link = Link(tuple(lc.endpoint for lc in c.links), c.identity, signing=c.signing)
         self.tracks = TrackStore(c)
         p = c.planner
         self.planner = RhcPlanner(p.rules, p.params, p.speed_mps, p.area_half_width_km, seed=p.seed)
@@ -322,8 +322,16 @@ class Service:
             "cycles_run": self.cycle_count,
             "overruns": self.overruns,
             "loop_max_block_ms": round(self.probe.max_block_ms, 2),
+            "signing": None
+            if self.config.signing is None
+            else {"require": self.config.signing.require},
             "links": [
-                {"url": str(ep.endpoint), "local_port": ep.local_port, **asdict(ep.stats)}
+                {
+                    "url": str(ep.endpoint),
+                    "local_port": ep.local_port,
+                    **asdict(ep.stats),
+                    "signing": _asdict_or_none(self.link.signing_stats(ep.index)),
+                }
                 for ep in self.link.endpoints
                 if ep.transport is not None
             ],
@@ -360,6 +368,10 @@ class Service:
                 {"id": u.id, "sysid": u.sysid, "mission": None if held is None else asdict(held)}
             )
         return out
+
+
+def _asdict_or_none(stats: Any) -> dict[str, Any] | None:
+    return None if stats is None else asdict(stats)
 
 
 def _own(snap: Snapshot, uav_id: str) -> OwnState:

@@ -12,6 +12,12 @@ def status_text(s: dict[str, Any]) -> str:
         f"Δt {s['dt_s']:g} s (time scale {s['time_scale']:g}), {s['autopilot_flavour']}, "
         f"{s['cycles_run']} cycles, {s['overruns']} overruns, "
         f"loop max block {s['loop_max_block_ms']:.1f} ms",
+        "signing: "
+        + (
+            "off"
+            if s.get("signing") is None
+            else ("required" if s["signing"]["require"] else "on, unsigned accepted")
+        ),
         "links:",
     ]
     for link in s["links"]:
@@ -20,6 +26,13 @@ def status_text(s: dict[str, Any]) -> str:
             f"{link['malformed']} malformed; out {link['datagrams_out']} datagrams, "
             f"{link['bytes_out']} bytes"
         )
+        sig = link.get("signing")
+        if sig is not None:
+            lines.append(
+                f"    signing: {sig['signed_ok']} ok, {sig['bad_signature']} bad signature, "
+                f"{sig['replayed']} replayed, {sig['stale_stream']} stale, unsigned "
+                f"{sig['unsigned_rejected']} rejected / {sig['unsigned_accepted']} accepted"
+            )
     lines.append("tracks:")
     for t in s["tracks"]:
         age = "never heard" if t["age_s"] is None else f"{t['age_s']:.2f} s ({t['source']})"

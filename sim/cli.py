@@ -10,11 +10,13 @@ import signal
 import sys
 from pathlib import Path
 
+from sim.dropout import Dropout, parse_dropout
 from sim.enemies import EnemyFeed
 from sim.link import Faults, OutAddress, parse_out
 from sim.profiles import PROFILES
 from sim.runner import LinkInfo, Sim, SimConfig
 from swarm_common.scenario import load_scenario
+from swarm_common.signing import KeyFileError, Signing, load_key
 from swarm_common.yamlfields import ConfigError
 
 log = logging.getLogger("uav-sim")
@@ -25,6 +27,13 @@ MAX_SPEED = 1000.0
 def _out(text: str) -> OutAddress:
     try:
         return parse_out(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def _dropout(text: str) -> Dropout:
+    try:
+        return parse_dropout(text)
     except ValueError as exc:
         raise argparse.ArgumentTypeError(str(exc)) from None
 
@@ -134,6 +143,22 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="P",
         help="deliver each datagram twice with probability P, in each direction",
     )
+    p.add_argument(
+        "--dropout",
+        action="append",
+        type=_dropout,
+        default=[],
+        metavar="SYSID:START_S:DURATION_S",
+        help="silence this own UAV's link (both directions) from START_S for DURATION_S of sim "
+        "time; it flies on. Repeat for several",
+    )
+    p.add_argument(
+        "--signing-key",
+        type=Path,
+        metavar="FILE",
+        help="MAVLink 2 signing: sign everything with this 32-byte key (64 hex digits, mode "
+        "0600) and drop unsigned, badly signed and replayed packets",
+    )
     p.add_argument("-v", "--verbose", action="store_true", help="log protocol details")
     return p
 
@@ -151,6 +176,13 @@ def main(argv: list[str] | None = None) -> int:
     except ConfigError as exc:
         print(f"uav-sim: error: {exc}", file=sys.stderr)
         return 2
+    signing = None
+    if args.signing_key is not None:
+        try:
+            signing = Signing(load_key(args.signing_key), require=True)
+        except KeyFileError as exc:
+            print(f"uav-sim: error: {exc}", file=sys.stderr)
+            return 2
     config = SimConfig(
         scenario=scenario,
         outs=tuple(args.out),
@@ -161,6 +193,8 @@ def main(argv: list[str] | None = None) -> int:
         seed=args.seed,
         duration_s=args.duration,
         faults=Faults(args.loss, args.delay_ms / 1000.0, args.jitter_ms / 1000.0, args.dup),
+        signing=signing,
+        dropouts=tuple(args.dropout),
     )
     try:
         sim = Sim(config)
@@ -187,6 +221,8 @@ def ready_line(sim: Sim, links: list[LinkInfo]) -> str:
             "links": [vars(i) for i in links],
             "own": {o.id: o.sysid for o in c.scenario.own},
             "enemies": {e.id: e.sysid for e in c.scenario.enemies},
+            "signing": c.signing is not None,
+            "dropouts": [vars(d) for d in c.dropouts],
         }
     )
 
@@ -204,9 +240,11 @@ async def _serve(sim: Sim) -> int:
         sim.close()
     v = sim.referee.verdict()
     log.info(
-        "stopped at t=%.1f s: outcome %s, %d malformed datagrams dropped",
+        "stopped at t=%.1f s: outcome %s, %d malformed datagrams and %d unsigned/forged/"
+        "replayed dropped",
         sim.world.t,
         v.outcome,
         sim.malformed_datagrams(),
+        sim.signature_rejected(),
     )
     return 0

@@ -25,6 +25,7 @@ from swarm_common.mavlink import (
     to_deg_e7,
 )
 from swarm_common.scenario import EnemySpec, Scenario
+from swarm_common.signing import Signing
 
 ADSB_EVERY_TICKS = 5  # 2 Hz
 ADSB_FLAGS = (
@@ -52,15 +53,17 @@ class EnemyReporter:
         scenario: Scenario,
         feed: EnemyFeed,
         links: Transmit,
+        signing: Signing | None = None,
     ) -> None:
         self._enemies = list(zip(enemies, scenario.enemies, strict=True))
         self._scenario = scenario
         self._feed = feed
         self._links = links
         self._encoders = {
-            spec.sysid: Encoder(spec.sysid, MAV_COMP_ID_AUTOPILOT1) for spec in scenario.enemies
+            spec.sysid: Encoder(spec.sysid, MAV_COMP_ID_AUTOPILOT1, signing)
+            for spec in scenario.enemies
         }
-        self._adsb = Encoder(scenario.own[0].sysid, MAV_COMP_ID_ADSB)
+        self._adsb = Encoder(scenario.own[0].sysid, MAV_COMP_ID_ADSB, signing)
         self._t = 0.0
 
     def on_tick(self, tick: int, t: float) -> None:

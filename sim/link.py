@@ -22,6 +22,7 @@ from dataclasses import dataclass
 from typing import cast
 
 from swarm_common.mavlink import Decoder, Message
+from swarm_common.signing import Signing
 
 log = logging.getLogger(__name__)
 
@@ -150,18 +151,25 @@ class LinkStats:
     send_errors: int = 0
     received: int = 0
     malformed: int = 0
+    signature_rejected: int = 0
 
 
 class UdpLink(asyncio.DatagramProtocol):
     def __init__(
-        self, index: int, out: OutAddress, faults: Faults, seed: int, on_message: OnMessage
+        self,
+        index: int,
+        out: OutAddress,
+        faults: Faults,
+        seed: int,
+        on_message: OnMessage,
+        signing: Signing | None = None,
     ) -> None:
         self.index = index
         self.out = out
         self._faults = faults
         self._seed = seed
         self._on_message = on_message
-        self._decoder = Decoder()
+        self._decoder = Decoder(signing)  # with signing: refuses unsigned, forged, replayed
         self._peers: dict[Address, float] = {}
         self._transport: asyncio.DatagramTransport | None = None
         self._inbound: FaultyPipe | None = None
@@ -203,11 +211,15 @@ class UdpLink(asyncio.DatagramProtocol):
     def _deliver_in(self, data: bytes, addr: Address) -> None:
         self.stats.received += 1
         self._peers[addr] = time.monotonic()
-        before = self._decoder.stats.malformed
+        stats = self._decoder.stats
+        before = stats.malformed, stats.signature_rejected
         messages = self._decoder.decode(data)
-        if self._decoder.stats.malformed != before:
+        if stats.malformed != before[0]:
             self.stats.malformed += 1
             log.debug("link %s: malformed datagram from %s dropped", self.out, addr)
+        if stats.signature_rejected != before[1]:
+            self.stats.signature_rejected += 1
+            log.debug("link %s: unsigned/forged/replayed packet from %s dropped", self.out, addr)
         route = Route(self.index, addr)
         for msg in messages:
             self._on_message(msg, route)

@@ -14,6 +14,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from sim.dropout import Dropout, GatedTransmit, silenced
 from sim.enemies import EnemyFeed, EnemyReporter
 from sim.link import Faults, LinkSet, OutAddress, Route, UdpLink
 from sim.mission_server import MissionResult
@@ -24,6 +25,7 @@ from sim.vehicle import Vehicle
 from sim.world import TICK_S, Event, World
 from swarm_common.mavlink import Message
 from swarm_common.scenario import Scenario
+from swarm_common.signing import Signing
 
 log = logging.getLogger(__name__)
 
@@ -42,6 +44,8 @@ class SimConfig:
     seed: int = 0
     duration_s: float | None = None
     faults: Faults = field(default_factory=Faults)
+    signing: Signing | None = None  # sign everything sent, refuse unsigned/forged/replayed input
+    dropouts: tuple[Dropout, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -59,7 +63,7 @@ class Sim:
         self.referee = Referee(self.world)
         self.links = LinkSet(
             [
-                UdpLink(i, out, config.faults, config.seed, self._on_message)
+                UdpLink(i, out, config.faults, config.seed, self._on_message, config.signing)
                 for i, out in enumerate(config.outs)
             ]
         )
@@ -71,17 +75,27 @@ class Sim:
                 spec,
                 s,
                 config.profile,
-                self.links,
+                self._radio(spec.sysid),
                 time.monotonic,
                 epoch,
                 self._on_mission_result,
+                config.signing,
             )
             for uav, spec in zip(self.world.own, s.own, strict=True)
         ]
         self._by_sysid = {v.sysid: v for v in self.vehicles}
         self._by_id = {v.uav.id: v for v in self.vehicles}
-        self.enemies = EnemyReporter(self.world.enemies, s, config.enemy_feed, self.links)
+        self.enemies = EnemyReporter(
+            self.world.enemies, s, config.enemy_feed, self.links, config.signing
+        )
         self.tick = 0
+
+    def _radio(self, sysid: int) -> GatedTransmit:
+        """A vehicle's transmitter, silent while one of its dropouts lasts."""
+        return GatedTransmit(self.links, lambda: not self.silent(sysid))
+
+    def silent(self, sysid: int) -> bool:
+        return silenced(self.config.dropouts, sysid, self.world.t)
 
     async def start(self) -> list[LinkInfo]:
         infos = []
@@ -177,14 +191,18 @@ class Sim:
             return  # HEARTBEATs and streams of the clients: nothing to answer
         if target == 0:
             for v in self.vehicles:
-                v.handle(msg, route)
+                if not self.silent(v.sysid):
+                    v.handle(msg, route)
         else:
             vehicle = self._by_sysid.get(int(target))
-            if vehicle is not None:
+            if vehicle is not None and not self.silent(vehicle.sysid):
                 vehicle.handle(msg, route)
 
     def malformed_datagrams(self) -> int:
         return sum(link.stats.malformed for link in self.links.links)
+
+    def signature_rejected(self) -> int:
+        return sum(link.stats.signature_rejected for link in self.links.links)
 
     def close(self) -> None:
         """Close the sockets and the truth log; call it before the event loop ends."""

@@ -35,6 +35,7 @@ from swarm_common.mavlink import (
     to_deg_e7,
 )
 from swarm_common.scenario import OwnSpec, Scenario
+from swarm_common.signing import Signing
 
 log = logging.getLogger(__name__)
 
@@ -77,6 +78,7 @@ class Vehicle:
         wall_clock: Callable[[], float],
         unix_epoch_s: float,
         on_mission_result: Callable[[str, MissionResult], None],
+        signing: Signing | None = None,
     ) -> None:
         self.uav = uav
         self.sysid = spec.sysid
@@ -85,7 +87,7 @@ class Vehicle:
         self._origin = scenario.origin
         self._profile = profile
         self._links = links
-        self._encoder = Encoder(self.sysid, self.compid)
+        self._encoder = Encoder(self.sysid, self.compid, signing)
         self._unix_epoch_s = unix_epoch_s
         self._t = 0.0
         self._params = (

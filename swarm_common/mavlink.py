@@ -19,6 +19,14 @@ from typing import Any, TypeAlias
 
 from pymavlink.dialects.v20 import common as mavlink2
 
+from swarm_common.signing import (
+    Signing,
+    SigningStats,
+    sign_outgoing,
+    verify_incoming,
+    verifying_mavlink_class,
+)
+
 Message: TypeAlias = Any
 """A pymavlink ``MAVLink_message`` (pymavlink is untyped for mypy here)."""
 
@@ -64,15 +72,23 @@ class DecodeStats:
     datagrams: int = 0
     messages: int = 0
     malformed: int = 0  # datagrams with bad framing, CRC, unknown id or trailing bytes
+    signature_rejected: int = 0  # packets dropped by the signing policy (see ``signing``)
+
+
+SIGNATURE_REJECTED = "Invalid signature"  # pymavlink's MAVError text for a refused packet
+_VerifyingMAVLink = verifying_mavlink_class(mavlink2.MAVLink)
 
 
 class Encoder:
-    """Packs messages as one MAVLink 2 source (sysid/compid) with its own sequence counter."""
+    """Packs messages as one MAVLink 2 source (sysid/compid) with its own sequence counter;
+    signed (pymavlink ``sign_outgoing``) when given a ``Signing``."""
 
-    def __init__(self, sysid: int, compid: int) -> None:
+    def __init__(self, sysid: int, compid: int, signing: Signing | None = None) -> None:
         if not 1 <= sysid <= 255 or not 1 <= compid <= 255:
             raise ValueError(f"invalid source ids {sysid}/{compid}: compid 0 is for targeting only")
         self._mav = mavlink2.MAVLink(None, srcSystem=sysid, srcComponent=compid)
+        if signing is not None:
+            sign_outgoing(self._mav, signing)
 
     @property
     def sysid(self) -> int:
@@ -89,12 +105,19 @@ class Encoder:
 
 
 class Decoder:
-    """Turns one datagram into the messages it holds; anything malformed is dropped and counted."""
+    """Turns one datagram into the messages it holds; anything malformed is dropped and counted.
 
-    def __init__(self) -> None:
-        self._mav = mavlink2.MAVLink(None)
+    With a ``Signing``, packets the policy refuses (unsigned when required, bad signature,
+    replayed timestamp) are dropped too and counted in ``signing_stats``, not as malformed."""
+
+    def __init__(self, signing: Signing | None = None) -> None:
+        self._mav = _VerifyingMAVLink(None)
         self._mav.robust_parsing = True
         self.stats = DecodeStats()
+        self.signing_stats: SigningStats | None = None
+        if signing is not None:
+            self.signing_stats = SigningStats()
+            verify_incoming(self._mav, signing, self.signing_stats)
 
     def decode(self, datagram: bytes) -> list[Message]:
         self.stats.datagrams += 1
@@ -110,7 +133,10 @@ class Decoder:
             m = mav.parse_char(datagram)
             while m is not None:
                 if isinstance(m, mavlink2.MAVLink_bad_data):
-                    bad = True
+                    if m.reason == SIGNATURE_REJECTED:
+                        self.stats.signature_rejected += 1
+                    else:
+                        bad = True
                 else:
                     messages.append(m)
                 m = mav.parse_char(b"")

@@ -268,9 +268,7 @@ def _read_planner(f: Fields) -> PlannerParams:
         aim_margin_km=f.number("aim_margin_km", d.aim_margin_km, lo=0.0),
         threat_margin_km=f.number("threat_margin_km", d.threat_margin_km, lo=0.0),
         hold_when_done=f.boolean("hold_when_done", d.hold_when_done),
-        holding_radius_km=f.number(
-            "holding_radius_km", d.holding_radius_km, lo=0.0, lo_open=True
-        ),
+        holding_radius_km=f.number("holding_radius_km", d.holding_radius_km, lo=0.0, lo_open=True),
         holding_margin_km=f.number("holding_margin_km", d.holding_margin_km, lo=0.0),
         constrain_initial_turn=f.boolean("constrain_initial_turn", d.constrain_initial_turn),
         warm_start=f.boolean("warm_start", d.warm_start),

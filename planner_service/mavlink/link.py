@@ -9,9 +9,10 @@ HEARTBEAT goes out at 1 Hz as MAV_TYPE_GCS so that vehicles see their ground sta
 ``udpin:HOST:PORT`` binds the address and sends to every peer heard in the last PEER_TIMEOUT_S;
 ``udpout:HOST:PORT`` binds an ephemeral port and sends to that address.
 
-Issue 5 hooks: ``Link.inbound`` and ``Link.outbound`` are byte filters (datagram -> datagram or
-None to drop) where signing checks and fault injection go; ``Link.encoder`` is where
-``setup_signing`` goes.
+MAVLink 2 signing (``signing``): everything sent is signed and every packet received is checked
+by pymavlink (``swarm_common.signing``); refused packets never reach a listener and are counted
+per endpoint. ``Link.inbound`` and ``Link.outbound`` are byte filters (datagram -> datagram or
+None to drop) for fault injection.
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ from typing import cast
 
 from planner_service.config import Endpoint, Identity
 from swarm_common.mavlink import Decoder, Encoder, Message, mavlink2
+from swarm_common.signing import Signing, SigningStats
 
 log = logging.getLogger(__name__)
 
@@ -40,7 +42,8 @@ class EndpointStats:
     datagrams_in: int = 0
     messages_in: int = 0
     malformed: int = 0
-    filtered_in: int = 0  # dropped by the inbound hook (bad signature, injected loss)
+    filtered_in: int = 0  # dropped by the inbound hook (injected loss)
+    signature_rejected: int = 0  # datagrams with a packet the signing policy refused
     datagrams_out: int = 0
     bytes_out: int = 0
     send_errors: int = 0
@@ -126,10 +129,14 @@ class Link:
         endpoints: tuple[Endpoint, ...],
         identity: Identity,
         heartbeat_type: int = mavlink2.MAV_TYPE_GCS,
+        signing: Signing | None = None,
     ) -> None:
         self.identity = identity
-        self.encoder = Encoder(identity.sysid, identity.compid)
-        self._decoders = [Decoder() for _ in endpoints]
+        self.signing = signing
+        # One signing stream (link id 0) for everything we send; one verifier per endpoint, so
+        # each keeps the replay timestamps of the streams heard on it.
+        self.encoder = Encoder(identity.sysid, identity.compid, signing)
+        self._decoders = [Decoder(signing) for _ in endpoints]
         self.endpoints = [UdpEndpoint(i, e, self._on_datagram) for i, e in enumerate(endpoints)]
         self.systems: dict[int, SystemLink] = {}
         self._listeners: list[Listener] = []
@@ -163,10 +170,12 @@ class Link:
                 return
             data = filtered
         decoder = self._decoders[ep.index]
-        before = decoder.stats.malformed
+        before = decoder.stats.malformed, decoder.stats.signature_rejected
         messages = decoder.decode(data)
-        if decoder.stats.malformed != before:
+        if decoder.stats.malformed != before[0]:
             ep.stats.malformed += 1
+        if decoder.stats.signature_rejected != before[1]:
+            ep.stats.signature_rejected += 1
         now = time.monotonic()
         for msg in messages:
             ep.stats.messages_in += 1
@@ -213,6 +222,9 @@ class Link:
             data = filtered
         ep.sendto(data, addr)
         return len(data)
+
+    def signing_stats(self, endpoint: int) -> SigningStats | None:
+        return self._decoders[endpoint].signing_stats
 
     def bytes_sent(self) -> int:
         return sum(ep.stats.bytes_out for ep in self.endpoints)

@@ -1,8 +1,7 @@
 import math
 
-import pytest
-
 import numpy as np
+import pytest
 
 from planner_service.planning.intercept import aim_point, first_reach, fold, intercept_time
 
