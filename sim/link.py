@@ -210,7 +210,6 @@ class UdpLink(asyncio.DatagramProtocol):
 
     def _deliver_in(self, data: bytes, addr: Address) -> None:
         self.stats.received += 1
-        self._peers[addr] = time.monotonic()
         stats = self._decoder.stats
         before = stats.malformed, stats.signature_rejected
         messages = self._decoder.decode(data)
@@ -220,6 +219,8 @@ class UdpLink(asyncio.DatagramProtocol):
         if stats.signature_rejected != before[1]:
             self.stats.signature_rejected += 1
             log.debug("link %s: unsigned/forged/replayed packet from %s dropped", self.out, addr)
+        if messages:  # only a sender we can understand (and, signing, trust) gets the streams
+            self._peers[addr] = time.monotonic()
         route = Route(self.index, addr)
         for msg in messages:
             self._on_message(msg, route)

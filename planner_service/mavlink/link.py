@@ -93,9 +93,7 @@ class UdpEndpoint(asyncio.DatagramProtocol):
         self.transport = cast(asyncio.DatagramTransport, transport)
 
     def datagram_received(self, data: bytes, addr: tuple[str | object, ...]) -> None:
-        a = (str(addr[0]), int(str(addr[1])))
-        self.peers[a] = time.monotonic()
-        self.on_datagram(self, data, a)
+        self.on_datagram(self, data, (str(addr[0]), int(str(addr[1]))))
 
     def error_received(self, exc: Exception) -> None:
         # ECONNREFUSED from a peer that went away: normal on loopback, counted.
@@ -177,6 +175,8 @@ class Link:
         if decoder.stats.signature_rejected != before[1]:
             ep.stats.signature_rejected += 1
         now = time.monotonic()
+        if messages:  # garbage or refused packets do not make a peer we send to
+            ep.peers[addr] = now
         for msg in messages:
             ep.stats.messages_in += 1
             self._note_system(msg, ep.index, addr, now)

@@ -16,7 +16,7 @@ Decisions (DESIGN.md):
 - 5: the turn at O from the current heading is constrained too (``constrain_initial_turn``).
 - 6: ``separation="time_sync"`` (default) flies every path at the common speed from t = 0 and
   takes the closed-form closest point of approach (CPA) over every window where both UAVs fly
-  straight, up to ``separation_lookahead_s`` ahead (as ATC conflict detection does; the plan is
+  straight, up to ``lookahead_s`` ahead (as ATC conflict detection does; the plan is
   re-solved every Δt, so a conflict further out is met again in later cycles, long before it
   can happen). ``"same_index"`` is the paper's literal eq. 6. The cost term is eq. 13 in both.
 - 7: threats move at their measured velocity over the plan's time (``threat_vel``); zero
@@ -68,7 +68,7 @@ class HorizonProblem:
     speed_kmps: float
     weights: tuple[float, float, float, float] = (0.2, 0.2, 0.3, 0.3)
     separation: str = "time_sync"
-    separation_lookahead_s: float = 30.0
+    lookahead_s: float = 30.0
     constrain_initial_turn: bool = True
     offset_bound_km: float = 10.0
     fixed: tuple[FixedTrack, ...] = field(default_factory=tuple)
@@ -109,7 +109,7 @@ class HorizonProblem:
             gap = np.hypot(*(start[a] - start[b]).T)
             lim = self.limits
             keep &= (
-                gap <= lim.min_separation_km + 2.0 * self.speed_kmps * self.separation_lookahead_s
+                gap <= lim.min_separation_km + 2.0 * self.speed_kmps * self.lookahead_s
             )
         return a[keep], b[keep]
 
@@ -134,12 +134,23 @@ class ThreatLists:
 
     @classmethod
     def build(cls, p: HorizonProblem) -> ThreatLists:
+        """Broad phase, as for separation: a threat now further from a UAV than
+        r_j + (V + |v_j|) H cannot reach it within the look-ahead H whatever the plan, so it
+        is left out of that UAV's constraint and cost terms this cycle (at the paper's t = 0
+        every threat is within reach: 15 km at H = 30 s)."""
         n_uavs = p.frame.n_uavs
-        count = int(p.threat_mask.sum(axis=1).max()) if p.threat_mask.size else 0
+        gap = np.hypot(
+            p.frame.origin[:, None, 0] - p.threat_pos[None, :, 0],
+            p.frame.origin[:, None, 1] - p.threat_pos[None, :, 1],
+        ).reshape(n_uavs, -1)
+        threat_speed = np.hypot(p.threat_vel[:, 0], p.threat_vel[:, 1])
+        reach = p.threat_radius_km + (p.speed_kmps + threat_speed) * p.lookahead_s
+        applies = p.threat_mask & (gap <= reach[None, :])
+        count = int(applies.sum(axis=1).max()) if applies.size else 0
         idx = np.zeros((n_uavs, count), dtype=int)
         mask = np.zeros((n_uavs, count), dtype=bool)
         for v in range(n_uavs):
-            js = np.flatnonzero(p.threat_mask[v])
+            js = np.flatnonzero(applies[v])
             idx[v, : js.size], mask[v, : js.size] = js, True
         pos = p.threat_pos[idx] if count else np.zeros((n_uavs, 0, 2))
         vel = p.threat_vel[idx] if count else np.zeros((n_uavs, 0, 2))
@@ -360,7 +371,7 @@ class _Paths:
         """
         k, (a, b) = self.c.lookahead_segments, self.p.pairs
         t0, t1 = self.segment_times()
-        t0, t1 = t0[:k], np.minimum(t1[:k], self.p.separation_lookahead_s)
+        t0, t1 = t0[:k], np.minimum(t1[:k], self.p.lookahead_s)
         inv = self.p.speed_kmps / np.maximum(self.length[:k], TINY)
         wx, wy = self.sx[:k] * inv, self.sy[:k] * inv
         lines = np.stack([self.px[:k] - wx * t0, self.py[:k] - wy * t0, wx, wy, t0, t1])
@@ -533,7 +544,7 @@ def _segments_in_lookahead(p: HorizonProblem, total: int) -> int:
     step = float(np.min(p.frame.along[:, 0])) if p.frame.m else 0.0
     if step <= 0.0:
         return total
-    starts_before = int(np.ceil(p.separation_lookahead_s * p.speed_kmps / step))
+    starts_before = int(np.ceil(p.lookahead_s * p.speed_kmps / step))
     return max(1, min(total, starts_before))
 
 

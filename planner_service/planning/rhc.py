@@ -121,7 +121,7 @@ def build_problem(
         speed_kmps=speed_kmps,
         weights=params.weights,
         separation=params.separation,
-        separation_lookahead_s=params.separation_lookahead_s,
+        lookahead_s=params.lookahead_s,
         constrain_initial_turn=params.constrain_initial_turn,
         offset_bound_km=params.offset_bound_km,
         fixed=fixed,

@@ -56,7 +56,7 @@ def test_known_threat_distance_and_cost_eq_4_12():
 
 
 def test_threat_beyond_segment_end_uses_the_end_point():
-    p = problem([[0, 0]], [[10, 0]], threats=[[14, 0]])
+    p = problem([[0, 0]], [[10, 0]], threats=[[14, 0]], lookahead_s=1e6)
     assert breakdown(p, np.zeros((1, 4))).min_threat_distance_km == pytest.approx(4.0)
 
 
@@ -112,7 +112,7 @@ def test_time_sync_sees_a_crossing_that_same_index_misses():
 def test_time_sync_does_not_flag_paths_that_cross_at_different_times():
     # B reaches the crossing point 25 s after A has passed it.
     origins, targets = [[0.0, 0.0], [5.0, -10.0]], [[10.0, 0.0], [5.0, 10.0]]
-    b = breakdown(problem(origins, targets, separation_lookahead_s=1e6), np.zeros((2, 4)))
+    b = breakdown(problem(origins, targets, lookahead_s=1e6), np.zeros((2, 4)))
     assert b.violations["separation"] == 0
     # Relative position (0.2t - 5, 10 - 0.2t) is closest at 0.2t = 7.5: 2.5 * sqrt(2) km.
     assert b.min_separation_km == pytest.approx(2.5 * math.sqrt(2), rel=1e-6)
@@ -121,7 +121,7 @@ def test_time_sync_does_not_flag_paths_that_cross_at_different_times():
 def test_lookahead_limits_the_time_sync_check():
     # The closest approach above happens at t = 37.5 s; a 30 s look-ahead stops at (1, 4) km.
     origins, targets = [[0.0, 0.0], [5.0, -10.0]], [[10.0, 0.0], [5.0, 10.0]]
-    b = breakdown(problem(origins, targets, separation_lookahead_s=30.0), np.zeros((2, 4)))
+    b = breakdown(problem(origins, targets, lookahead_s=30.0), np.zeros((2, 4)))
     assert b.min_separation_km == pytest.approx(math.hypot(1.0, 4.0), rel=1e-6)
 
 
@@ -130,6 +130,16 @@ def test_pairs_too_far_apart_to_meet_within_the_lookahead_are_not_checked():
     near = problem([[0.0, 0.0], [0.0, 12.0]], [[10.0, 0.0], [10.0, 12.0]])
     assert far.pairs[0].size == 0 and near.pairs[0].size == 1
     assert far.index_pairs[0].size == 1  # eq. 13's cost term still sees every pair
+
+
+def test_threats_out_of_reach_within_the_lookahead_are_left_out():
+    # Reach at H = 30 s, UAV and threat both at 0.2 km/s: 3 + 0.4 * 30 = 15 km.
+    vel = [[0.2, 0.0], [0.2, 0.0]]
+    p = problem([[0, 0]], [[10, 0]], threats=[[0, 14.9], [0, 15.1]], threat_vel=vel)
+    assert p.threat_lists.mask.tolist() == [[True]]
+    assert p.threat_lists.y.tolist() == [[14.9]]
+    far = problem([[0, 0]], [[10, 0]], threats=[[0, 15.1]], threat_vel=vel[:1])
+    assert breakdown(far, np.zeros((1, 4))).threat_cost == 0.0
 
 
 def test_moving_threat_is_met_where_it_will_be():
@@ -197,6 +207,7 @@ def test_vectorised_cost_equals_plain_loop_reference(precision):
         mask=mask,
         separation="same_index",
         precision=precision,
+        lookahead_s=1e6,  # every threat in reach: the reference has no broad phase
     )
     rng = np.random.default_rng(11)
     offsets = rng.uniform(-10, 10, size=(25, 4, 4))
@@ -214,7 +225,7 @@ def test_vectorised_cost_equals_plain_loop_reference(precision):
 def test_cpa_never_exceeds_densely_sampled_distance():
     origins = [[-9.8, -9.8], [9.8, -9.8], [0.0, -9.0]]
     targets = [[4.0, 4.0], [-4.0, 4.0], [0.0, 9.0]]
-    p = problem(origins, targets, separation_lookahead_s=1e6)
+    p = problem(origins, targets, lookahead_s=1e6)
     rng = np.random.default_rng(5)
     offsets = rng.uniform(-5, 5, size=(10, 3, 4))
     pts = p.frame.decode(offsets)
