@@ -152,6 +152,7 @@ class LinkStats:
     received: int = 0
     malformed: int = 0
     signature_rejected: int = 0
+    handler_errors: int = 0  # messages that raised in a handler (a bug; should stay 0)
 
 
 class UdpLink(asyncio.DatagramProtocol):
@@ -223,7 +224,11 @@ class UdpLink(asyncio.DatagramProtocol):
             self._peers[addr] = time.monotonic()
         route = Route(self.index, addr)
         for msg in messages:
-            self._on_message(msg, route)
+            try:
+                self._on_message(msg, route)
+            except Exception:  # hostile input must not stop the sim; counted and logged
+                self.stats.handler_errors += 1
+                log.exception("link %s: %s from %s not handled", self.out, msg.get_type(), addr)
 
     def _sendto(self, data: bytes, addr: Address) -> None:
         if self._transport is None or self._transport.is_closing():
