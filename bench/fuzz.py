@@ -46,15 +46,16 @@ FRAMED_TYPES = (
     "MISSION_REQUEST_LIST", "MISSION_CLEAR_ALL", "MISSION_SET_CURRENT", "COMMAND_LONG",
     "COMMAND_INT", "COMMAND_ACK", "PARAM_REQUEST_LIST", "PARAM_REQUEST_READ",
 )  # fmt: skip
-BATCH = 200
+BATCH = 100
+CATCH_UP_S = 0.5
 
 
-def _msg_classes() -> list[type]:
+def _msg_classes() -> list[Any]:
     by_name = {cls.msgname: cls for cls in mavlink2.mavlink_map.values()}
     return [by_name[n] for n in FRAMED_TYPES]
 
 
-def framed_packet(rng: random.Random, cls: type, sysid: int, compid: int) -> bytes:
+def framed_packet(rng: random.Random, cls: Any, sysid: int, compid: int) -> bytes:
     """A MAVLink 2 packet of ``cls`` with a random payload, correct length and CRC."""
     length = _payload_length(cls)
     payload = bytes(rng.getrandbits(8) for _ in range(rng.randint(1, length)))
@@ -68,8 +69,8 @@ def framed_packet(rng: random.Random, cls: type, sysid: int, compid: int) -> byt
     return header + payload + struct.pack("<H", crc.crc)
 
 
-def _payload_length(cls: type) -> int:
-    return int(cls.unpacker.size)  # type: ignore[attr-defined]
+def _payload_length(cls: Any) -> int:
+    return int(cls.unpacker.size)
 
 
 def hostile_datagrams(
@@ -114,8 +115,11 @@ def templates_for(origin_lat: float, origin_lon: float) -> list[bytes]:
             )
         ),
         e.encode(mavlink2.MAVLink_mission_count_message(1, 1, 3, 0)),
-        e.encode(mavlink2.MAVLink_mission_item_int_message(1, 1, 0, 6, 16, 1, 1, 0, 0, 0, 0,
-                                                            lat, lon, 100.0, 0)),  # fmt: skip
+        e.encode(
+            mavlink2.MAVLink_mission_item_int_message(
+                1, 1, 0, 6, 16, 1, 1, 0, 0, 0, 0, lat, lon, 100.0, 0
+            )
+        ),
         e.encode(mavlink2.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3)),
     ]
 
@@ -124,6 +128,7 @@ def templates_for(origin_lat: float, origin_lon: float) -> list[bytes]:
 class BurstReport:
     sent: int = 0
     delivered: int = 0  # datagrams the target's socket handed to it
+    lost: int = 0  # dropped by the kernel (socket buffer full while the loop was busy)
     seconds: float = 0.0
     by_kind: dict[str, int] | None = None
 
@@ -155,12 +160,13 @@ async def fire(
                     between_batches()
         await _catch_up(report.sent, start_count, delivered)
     report.delivered = delivered() - start_count
+    report.lost = report.sent - report.delivered
     report.seconds = round(time.perf_counter() - t0, 2)
     return report
 
 
 async def _catch_up(sent: int, start: int, delivered: Callable[[], int]) -> None:
-    deadline = time.monotonic() + 2.0
+    deadline = time.monotonic() + CATCH_UP_S
     while delivered() - start < sent and time.monotonic() < deadline:
         await asyncio.sleep(0.001)
 
@@ -184,7 +190,7 @@ async def fuzz_service(count: int, seed: int) -> dict[str, Any]:
     scenario = load_scenario(PAPER)
     with tempfile.TemporaryDirectory(prefix="fuzz-") as tmp:
         port = free_udp_port()
-        config = config_for(scenario, port, Path(tmp) / "c.sock", speed=20.0, profile="px4", seed=1)
+        config = config_for(scenario, port, Path(tmp) / "c.sock", speed=1.0, profile="px4", seed=1)
         service = Service(replace(config, dt_s=1.0), control=False)
         honest = HonestReports(scenario, port)
         await service.start()
@@ -199,7 +205,7 @@ async def fuzz_service(count: int, seed: int) -> dict[str, Any]:
             burst = await fire(
                 port,
                 hostile_datagrams(seed, count, templates_for(*_origin(scenario)), sysids),
-                lambda: ep.stats.datagrams_in,
+                lambda: ep.stats.datagrams_in - honest.sent,
                 honest.send,
             )
             honest.send()
@@ -271,7 +277,7 @@ class HonestReports:
         self._port = port
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self._sock.bind(("127.0.0.1", 0))
-        self._packets: list[bytes] = []
+        self.sent = 0
         aircraft = [(o.sysid, o.x_km, o.y_km) for o in scenario.own]
         aircraft += [(e.sysid, e.x_km, e.y_km) for e in scenario.enemies if e.sysid]
         self._encoders = {sysid: Encoder(sysid, 1) for sysid, _, _ in aircraft}
@@ -290,6 +296,7 @@ class HonestReports:
     def send(self) -> None:
         for sysid, msg in self._reports:
             self._sock.sendto(self._encoders[sysid].encode(msg), ("127.0.0.1", self._port))
+            self.sent += 1
 
     def close(self) -> None:
         self._sock.close()

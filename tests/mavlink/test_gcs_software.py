@@ -25,6 +25,7 @@ from mavsdk.plugins.mission_raw import MissionItem, MissionRawResult
 
 from swarm_common import geo
 from swarm_common.scenario import load_scenario
+from tests.mavproxy import MavProxy, start_mavproxy
 
 SIM = [sys.executable, "-c", "import sys; from sim.cli import main; sys.exit(main())"]
 
@@ -126,30 +127,6 @@ WPL = """QGC WPL 110
 """
 
 
-class MavProxy:
-    """mavproxy.py driven through its console (stdin), its answers read from stdout."""
-
-    def __init__(self, proc: asyncio.subprocess.Process) -> None:
-        self.proc = proc
-        self.seen: list[str] = []
-
-    async def command(self, text: str) -> None:
-        assert self.proc.stdin is not None
-        self.proc.stdin.write(text.encode() + b"\n")
-        await self.proc.stdin.drain()
-
-    async def wait_for(self, needle: str, timeout: float = 10.0) -> str:
-        assert self.proc.stdout is not None
-        async with asyncio.timeout(timeout):
-            while True:
-                line = (await self.proc.stdout.readline()).decode(errors="replace")
-                if not line:
-                    raise EOFError(f"mavproxy exited; last lines: {self.seen[-10:]}")
-                self.seen.append(line.rstrip())
-                if needle in line:
-                    return line
-
-
 @pytest.mark.parametrize("profile", ["spec", "px4", "ardupilot"])
 async def test_mavproxy_wp_list_set_clear(profile: str, tmp_path: Path) -> None:
     import MAVProxy  # noqa: F401  (the mavproxy.py script below comes with it)
@@ -158,12 +135,7 @@ async def test_mavproxy_wp_list_set_clear(profile: str, tmp_path: Path) -> None:
     wpl = tmp_path / "mission.txt"
     wpl.write_text(WPL)
     async with uav_sim(profile, port, tmp_path / "truth.jsonl"):
-        proc = await asyncio.create_subprocess_exec(
-            sys.executable, "-m", "MAVProxy.mavproxy", f"--master=udpin:127.0.0.1:{port}",
-            "--target-system=2", "--target-component=1", "--source-system=250",
-            f"--state-basedir={tmp_path}", stdin=asyncio.subprocess.PIPE,
-            stdout=asyncio.subprocess.PIPE, stderr=asyncio.subprocess.STDOUT,
-        )  # fmt: skip
+        proc = await start_mavproxy(port, 2, tmp_path)
         mp = MavProxy(proc)
         try:
             await mp.wait_for("ARMED", 20)
