@@ -93,7 +93,8 @@ def config_for(
             seed=seed,
         ),
         dt_s=params.dt_s,
-        tracks=TrackLimits(),
+        # Aircraft of the scenario fly at speed_mps: a report twice as fast is a wild value.
+        tracks=TrackLimits(max_speed_mps=2.0 * scenario.speed_mps),
         control_socket=control_socket,
         log_level="WARNING",
         time_scale=speed,

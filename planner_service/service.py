@@ -4,7 +4,8 @@ Every Δt (wall clock ``dt_s / time_scale``) one cycle runs:
 1. one consistent snapshot of all tracks at one instant (``TrackStore.snapshot``);
 2. engagement bookkeeping: a UAV whose target is within strike range, or whose target stopped
    reporting, is done (``planning.rhc.is_done``, sticky, as the sim's referee keeps it);
-3. the plan, computed in a single worker thread so that the event loop keeps serving the link;
+3. the plan, computed in a child process (``plan_worker``) so that the event loop keeps serving
+   the link and neither waits for the other's GIL;
 4. the missions uploaded to all vehicles concurrently (one transfer per vehicle at a time, a newer
    plan superseding a queued one; an unchanged plan is not sent again), each followed by making its
    first new waypoint current;
@@ -35,7 +36,8 @@ from planner_service.mavlink.link import Link
 from planner_service.mavlink.mission_client import MissionClient
 from planner_service.mavlink.mission_items import first_seq, mission_items
 from planner_service.mavlink.tracks import SnapshotReport, TrackStore
-from planner_service.planning.rhc import CyclePlan, RhcPlanner, is_done
+from planner_service.plan_worker import PlannerProcess, PlannerSpec
+from planner_service.planning.rhc import CyclePlan, is_done
 from planner_service.planning.snapshot import OwnState, Snapshot
 from planner_service.sdnotify import Notifier
 from planner_service.uploader import UploadJob, UploadOutcome, VehicleUploader
@@ -104,7 +106,9 @@ class Service:
         self.link = Link(tuple(lc.endpoint for lc in c.links), c.identity, signing=c.signing)
         self.tracks = TrackStore(c)
         p = c.planner
-        self.planner = RhcPlanner(p.rules, p.params, p.speed_mps, p.area_half_width_km, seed=p.seed)
+        self.planner = PlannerProcess(
+            PlannerSpec(p.rules, p.params, p.speed_mps, p.area_half_width_km, seed=p.seed)
+        )
         # Per-vehicle mission timing: the link it sits behind is known only once it is heard, so
         # the first link's settings apply (one radio type per deployment is the common case).
         timing = c.links[0]
@@ -142,6 +146,11 @@ class Service:
             await self.link.aclose()
             raise
         self._executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="planner")
+        try:
+            await asyncio.get_running_loop().run_in_executor(self._executor, self.planner.start)
+        except BaseException:
+            await self._close_io()
+            raise
         self.link.listen(lambda msg: self.tracks.on_message(msg, time.monotonic()))
         for up in self.uploaders.values():
             up.client.__enter__()
@@ -169,14 +178,18 @@ class Service:
         for up in self.uploaders.values():
             await up.stop()
             up.client.__exit__()
+        await self._close_io()
+        log.info("stopped after %d cycles", self.cycle_count)
+
+    async def _close_io(self) -> None:
+        await self.link.aclose()
         if self._control is not None:
             await self._control.stop()
             self._control = None
-        await self.link.aclose()
         if self._executor is not None:
             self._executor.shutdown(wait=True, cancel_futures=True)
             self._executor = None
-        log.info("stopped after %d cycles", self.cycle_count)
+        self.planner.stop()
 
     async def run(self, stop: asyncio.Event) -> None:
         """Plan every Δt until ``stop`` is set."""
@@ -349,6 +362,9 @@ class Service:
                 }
                 for s in sorted(self.link.systems.values(), key=lambda s: s.sysid)
             ],
+            "control": None
+            if self._control is None
+            else {"refused": self._control.refused, "malformed": self._control.malformed},
             "tracks": [asdict(a) for a in self.tracks.ages(now)],
             "tracks_accepted": self.tracks.accepted,
             "tracks_rejected": dict(self.tracks.rejected),

@@ -91,10 +91,15 @@ class TrackStore:
 
     def on_message(self, msg: Message, now: float) -> None:
         kind = msg.get_type()
-        if kind == "GLOBAL_POSITION_INT":
-            self._on_global_position_int(msg, now)
-        elif kind == "ADSB_VEHICLE":
-            self._on_adsb_vehicle(msg, now)
+        try:
+            if kind == "GLOBAL_POSITION_INT":
+                self._on_global_position_int(msg, now)
+            elif kind == "ADSB_VEHICLE":
+                self._on_adsb_vehicle(msg, now)
+        except (TypeError, ValueError, OverflowError):
+            # Off the wire every field is an int, but a message built in-process (or a future
+            # dialect) may carry NaN or None: still a rejected report, never an exception.
+            self._reject("malformed_fields")
 
     def _reject(self, reason: str) -> None:
         self.rejected[reason] += 1
