@@ -139,6 +139,24 @@ def _parser() -> argparse.ArgumentParser:
     demo.add_argument("--plot", type=Path, help="draw the flown engagement to this PNG")
     demo.add_argument("--truth", type=Path, help="keep the sim's truth log (JSON lines) here")
     demo.add_argument("--quiet", action="store_true", help="no progress lines")
+    faults = demo.add_argument_group("faults (handed to uav-sim, each direction, seeded)")
+    faults.add_argument("--loss", type=_probability, default=0.0, metavar="P", help="drop rate")
+    faults.add_argument("--delay-ms", type=_non_negative, default=0.0, metavar="D")
+    faults.add_argument("--jitter-ms", type=_non_negative, default=0.0, metavar="J",
+                        help="extra uniform delay in [0, J] ms; reorders")  # fmt: skip
+    faults.add_argument("--dup", type=_probability, default=0.0, metavar="P", help="duplicates")
+    faults.add_argument(
+        "--dropout",
+        action="append",
+        default=[],
+        metavar="SYSID:START_S:DURATION_S",
+        help="silence one UAV's link for a while (sim time); repeat for several",
+    )
+    demo.add_argument(
+        "--signing",
+        action="store_true",
+        help="MAVLink 2 signing on both sides with a fresh key, unsigned packets refused",
+    )
     demo.set_defaults(handler=_cmd_demo)
     return p
 
@@ -170,6 +188,23 @@ def _positive_float(text: str) -> float:
         raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
     if not value > 0 or value == float("inf"):
         raise argparse.ArgumentTypeError(f"must be a positive number, got {text}")
+    return value
+
+
+def _probability(text: str) -> float:
+    value = _non_negative(text)
+    if value > 1.0:
+        raise argparse.ArgumentTypeError(f"a probability is 0..1, got {text}")
+    return value
+
+
+def _non_negative(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not 0.0 <= value < float("inf"):
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {text}")
     return value
 
 
@@ -328,6 +363,12 @@ def _cmd_demo(args: argparse.Namespace) -> int:
         truth=args.truth,
         plot=args.plot,
         quiet=args.quiet,
+        loss=args.loss,
+        delay_ms=args.delay_ms,
+        jitter_ms=args.jitter_ms,
+        dup=args.dup,
+        dropouts=tuple(args.dropout),
+        signing=args.signing,
     )
     summary = asyncio.run(run_demo(options))
     print(report.engagement_text(summary))

@@ -19,6 +19,7 @@ from swarm_common.scenario import (
     PlannerParams,
     Rules,
     load_scenario,
+    read_origin,
     read_planner_params,
     read_rules,
 )
@@ -123,7 +124,7 @@ def load_config(path: str | Path) -> Config:
     f = Fields(load_yaml_mapping(path), path)
     identity = _read_identity(f.section("identity", required=False))
     links = tuple(_read_link(s) for s in f.sections("links"))
-    origin = _read_origin(f.section("origin"))
+    origin = read_origin(f.section("origin"))
     own = tuple(_read_own(s) for s in f.sections("own"))
     enemies = tuple(_read_enemy(s) for s in f.sections("enemies"))
     planner = _read_planner(f.section("planner"), Path(path))
@@ -196,16 +197,6 @@ def _read_link(f: Fields) -> LinkConfig:
     )
     f.reject_unknown()
     return link
-
-
-def _read_origin(f: Fields) -> GeoOrigin:
-    origin = GeoOrigin(
-        lat_deg=f.number("lat_deg", lo=-89.0, hi=89.0),
-        lon_deg=f.number("lon_deg", lo=-180.0, hi=180.0),
-        alt_m=f.number("alt_m", 0.0, lo=-500.0, hi=10000.0),
-    )
-    f.reject_unknown()
-    return origin
 
 
 def _read_own(f: Fields) -> OwnUavConfig:

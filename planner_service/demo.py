@@ -20,6 +20,7 @@ import socket
 import sys
 import tempfile
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -38,6 +39,7 @@ from planner_service.config import (
 )
 from planner_service.service import CycleMetrics, Service
 from swarm_common.scenario import Scenario, load_scenario
+from swarm_common.signing import Signing, write_key
 
 SIM_COMMAND = [sys.executable, "-c", "import sys; from sim.cli import main; sys.exit(main())"]
 READY_TIMEOUT_S = 20.0
@@ -54,6 +56,20 @@ class DemoOptions:
     truth: Path | None = None
     plot: Path | None = None
     quiet: bool = False
+    # Faults handed to uav-sim (each direction): loss and duplicate probability, delay, jitter.
+    loss: float = 0.0
+    delay_ms: float = 0.0
+    jitter_ms: float = 0.0
+    dup: float = 0.0
+    dropouts: tuple[str, ...] = ()  # uav-sim --dropout SYSID:START_S:DURATION_S
+    signing: bool = False  # a fresh key (mode 0600) for both sides, signing required
+
+    def sim_fault_args(self) -> list[str]:
+        args = ["--loss", str(self.loss), "--delay-ms", str(self.delay_ms)]
+        args += ["--jitter-ms", str(self.jitter_ms), "--dup", str(self.dup)]
+        for d in self.dropouts:
+            args += ["--dropout", d]
+        return args
 
 
 def free_udp_port() -> int:
@@ -108,12 +124,20 @@ class SitlProcess:
 
     @classmethod
     async def start(
-        cls, scenario: Path, ports: list[int], speed: float, profile: str, truth: Path, seed: int
+        cls,
+        scenario: Path,
+        ports: list[int],
+        speed: float,
+        profile: str,
+        truth: Path,
+        seed: int,
+        extra: Sequence[str] = (),
     ) -> SitlProcess:
+        """``extra``: more uav-sim arguments (faults, --dropout, --signing-key)."""
         outs = [arg for p in ports for arg in ("--out", f"udp:127.0.0.1:{p}")]
         proc = await asyncio.create_subprocess_exec(
             *SIM_COMMAND, "--scenario", str(scenario), *outs, "--speed", str(speed),
-            "--profile", profile, "--truth", str(truth), "--seed", str(seed),
+            "--profile", profile, "--truth", str(truth), "--seed", str(seed), *extra,
             stdout=asyncio.subprocess.PIPE, stderr=asyncio.subprocess.DEVNULL,
         )  # fmt: skip
         try:
@@ -206,8 +230,13 @@ async def run_demo(options: DemoOptions) -> dict[str, Any]:
                 flush=True,
             )
 
+        extra = options.sim_fault_args()
+        if options.signing:
+            key_file = Path(tmp) / "signing.key"
+            config = replace(config, signing=Signing(write_key(key_file), require=True))
+            extra += ["--signing-key", str(key_file)]
         sitl = await SitlProcess.start(
-            options.scenario, [port], options.speed, options.profile, truth, options.seed
+            options.scenario, [port], options.speed, options.profile, truth, options.seed, extra
         )
         service = Service(config, on_cycle=progress)
         stopped_by = "referee"
@@ -229,10 +258,13 @@ async def run_demo(options: DemoOptions) -> dict[str, Any]:
             with contextlib.suppress(Exception):
                 await runner
             loop_block = service.probe.max_block_ms
+            link_status = service.status()
         finally:
             await service.stop()
             await sitl.stop()
-        return _summary(options, scenario, truth, cycles, loop_block, stopped_by, algo)
+        summary = _summary(options, scenario, truth, cycles, loop_block, stopped_by, algo)
+        summary.update(_reliability(options, link_status))
+        return summary
 
 
 def _summary(
@@ -276,6 +308,27 @@ def _summary(
     if options.plot is not None:
         _plot(scenario, judgement, options.plot)
     return summary
+
+
+def _reliability(options: DemoOptions, status: dict[str, Any]) -> dict[str, Any]:
+    """Fault settings and what the service counted: failed uploads, silences, signatures."""
+    ups = status["uploads"].values()
+    link = status["links"][0] if status["links"] else {}
+    return {
+        "faults": {
+            "loss": options.loss,
+            "delay_ms": options.delay_ms,
+            "jitter_ms": options.jitter_ms,
+            "dup": options.dup,
+            "dropouts": list(options.dropouts),
+        },
+        "upload_timeouts": sum(u["timeouts"] for u in ups),
+        "upload_rejected": sum(u["rejected"] for u in ups),
+        "upload_superseded": sum(u["superseded"] for u in ups),
+        "no_mission_reported": sum(u["no_mission_reported"] for u in ups),
+        "malformed_in": link.get("malformed", 0),
+        "signing": link.get("signing"),
+    }
 
 
 def _stats(x: np.ndarray) -> dict[str, float]:

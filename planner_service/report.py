@@ -45,6 +45,18 @@ def engagement_text(s: dict[str, Any]) -> str:
         f"plan time          median {pt['median']:.1f} ms, p95 {pt['p95']:.1f} ms, "
         f"max {pt['max']:.1f} ms",
     ]
+    if "faults" in s:  # the daemon demo: what the link did to it
+        f = s["faults"]
+        lines.append(
+            f"faults             loss {f['loss']:g}, delay {f['delay_ms']:g} ms, jitter "
+            f"{f['jitter_ms']:g} ms, dup {f['dup']:g}"
+            + (f", dropouts {', '.join(f['dropouts'])}" if f["dropouts"] else "")
+        )
+        lines.append(
+            f"uploads            accepted {s['uploads_accepted']}, timeouts "
+            f"{s['upload_timeouts']} (retried next cycle), superseded {s['upload_superseded']}, "
+            f"retries {s['upload_retries']}, no-mission re-uploads {s['no_mission_reported']}"
+        )
     return "\n".join(lines)
 
 

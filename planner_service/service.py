@@ -27,7 +27,7 @@ import time
 from collections import deque
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
 from planner_service.config import Config
@@ -40,10 +40,13 @@ from planner_service.plan_worker import PlannerProcess, PlannerSpec
 from planner_service.planning.rhc import CyclePlan, is_done
 from planner_service.planning.snapshot import OwnState, Snapshot
 from planner_service.sdnotify import Notifier
+from planner_service.silent_track import predicted_path
 from planner_service.uploader import UploadJob, UploadOutcome, VehicleUploader
+from swarm_common.mavlink import Message, mavlink2
 
 log = logging.getLogger("planner-service")
 
+UINT16_MAX_TOTAL = 65535  # MISSION_CURRENT.total "unknown" when the extension is absent
 KEPT_CYCLES = 20
 LOOP_PROBE_S = 0.005
 WAIT_LOG_EVERY_S = 5.0
@@ -129,6 +132,8 @@ class Service:
         self._t0: float | None = None
         self.last_plan: CyclePlan | None = None
         self._report = SnapshotReport((), (), (), ())
+        self._own_by_ids = {(u.sysid, u.compid): u.id for u in c.own}
+        self.mission_current: dict[str, tuple[int, int]] = {}  # id -> (seq, total) last heard
 
     # --- lifecycle ------------------------------------------------------------------------
 
@@ -152,6 +157,7 @@ class Service:
             await self._close_io()
             raise
         self.link.listen(lambda msg: self.tracks.on_message(msg, time.monotonic()))
+        self.link.listen(self._on_mission_current)
         for up in self.uploaders.values():
             up.client.__enter__()
             up.start()
@@ -230,6 +236,38 @@ class Service:
             self.notifier.watchdog()
             await asyncio.sleep(period)
 
+    def _on_mission_current(self, msg: Message) -> None:
+        if msg.get_type() != "MISSION_CURRENT":
+            return
+        uid = self._own_by_ids.get((int(msg.get_srcSystem()), int(msg.get_srcComponent())))
+        if uid is None:
+            return
+        total = int(getattr(msg, "total", UINT16_MAX_TOTAL))  # MAVLink 2 extension fields
+        state = int(getattr(msg, "mission_state", 0))
+        self.mission_current[uid] = (int(msg.seq), total)
+        if total == 0 or state == mavlink2.MISSION_STATE_NO_MISSION:
+            self.uploaders[uid].vehicle_has_no_mission()
+
+    def _with_predictions(self, snap: Snapshot, now: float) -> Snapshot:
+        """Silent UAVs flown on along the mission they hold (``silent_track``)."""
+        c = self.config
+        own = []
+        for u in snap.own:
+            held, track = self.uploaders[u.id].held, self.tracks.own.get(u.id)
+            if u.heard or held is None or track is None:
+                own.append(u)
+                continue
+            seq, _ = self.mission_current.get(u.id, (first_seq(c.home_at_seq0), 0))
+            path = predicted_path(
+                (track.x_km, track.y_km),
+                track.age_s(now) * c.time_scale,
+                c.planner.speed_mps / 1000.0,
+                held.waypoints_km,
+                seq - first_seq(c.home_at_seq0),
+            )
+            own.append(replace(u, x_km=path[0][0], y_km=path[0][1], predicted_path=path))
+        return replace(snap, own=tuple(own))
+
     # --- one cycle --------------------------------------------------------------------------
 
     def take_snapshot(self) -> Snapshot:
@@ -245,7 +283,7 @@ class Service:
             self.done |= newly
             snap, report = self.tracks.snapshot(now, t_s, self.done)
         self._report = report
-        return snap
+        return self._with_predictions(snap, now) if report.silent_own else snap
 
     async def _cycle(self, k: int, deadline: float) -> None:
         loop = asyncio.get_running_loop()

@@ -63,6 +63,7 @@ class UploadCounters:
     skipped_unchanged: int = 0
     set_current_failed: int = 0
     retries: int = 0
+    no_mission_reported: int = 0  # the vehicle said it holds nothing (rebooted): re-upload
 
 
 @dataclass
@@ -109,6 +110,17 @@ class VehicleUploader:
             math.hypot(a[0] - b[0], a[1] - b[1]) <= self.tolerance_km
             for a, b in zip(old, waypoints, strict=True)
         )
+
+    def vehicle_has_no_mission(self) -> None:
+        """MISSION_CURRENT says total 0 / NO_MISSION: a reboot or a clear lost what we sent,
+        so the next plan goes up even if it did not change. Ignored while a transfer runs (a
+        vehicle may report an empty list mid-upload)."""
+        if self._sent is None or self.busy or self._queued is not None:
+            return
+        self.counters.no_mission_reported += 1
+        self._sent = None
+        self.held = None
+        log.warning("%s: vehicle reports no mission; it will be uploaded again", self.uav.id)
 
     def submit(self, job: UploadJob) -> None:
         if self._queued is not None:

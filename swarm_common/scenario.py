@@ -137,7 +137,7 @@ def load_scenario(path: str | Path) -> Scenario:
     half = f.number("area_half_width_km", lo=0.0, lo_open=True, hi=1000.0)
     speed = f.number("speed_mps", lo=0.0, lo_open=True, hi=2000.0)
     rules = _read_rules(f.section("rules", required=False))
-    origin = _read_origin(f.section("origin"))
+    origin = read_origin(f.section("origin"))
     own = tuple(_read_own(s, half) for s in f.sections("own"))
     enemies = tuple(_read_enemy(s, half) for s in f.sections("enemies"))
     planner = _read_planner(f.section("planner", required=False))
@@ -182,7 +182,7 @@ def _read_rules(f: Fields) -> Rules:
     return rules
 
 
-def _read_origin(f: Fields) -> GeoOrigin:
+def read_origin(f: Fields) -> GeoOrigin:
     origin = GeoOrigin(
         lat_deg=f.number("lat_deg", lo=-89.0, hi=89.0),
         lon_deg=f.number("lon_deg", lo=-180.0, hi=180.0),

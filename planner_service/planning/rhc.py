@@ -104,7 +104,7 @@ def build_problem(
     else:
         threat_vel = np.zeros_like(threat_pos)
     mask = np.array([[e.id != u.target for e in live] for u in planned], dtype=bool)
-    fixed = tuple(_straight_track(u) for u in snapshot.own if u not in planned)
+    fixed = tuple(_fixed_track(u) for u in snapshot.own if u not in planned)
     return HorizonProblem(
         frame=frame,
         heading_rad=np.array([u.heading_rad for u in planned]),
@@ -162,6 +162,14 @@ def aim_for(
         params.max_lead_s,
         aim_half_width=area_half_width_km - params.aim_margin_km,
     )
+
+
+def _fixed_track(u: OwnState) -> FixedTrack:
+    """A UAV not planned this cycle: its predicted path when known, else straight on."""
+    path = u.predicted_path
+    if path is not None and len(path) >= 2:
+        return FixedTrack(x=np.array([p[0] for p in path]), y=np.array([p[1] for p in path]))
+    return _straight_track(u)
 
 
 def _straight_track(u: OwnState) -> FixedTrack:

@@ -14,6 +14,9 @@ class OwnState:
     target: str
     done: bool = False  # its strike is done (or its target is gone)
     heard: bool = True  # False: link silent; kept separated from, not planned for
+    # When not planned for: the polyline (km) it is expected to fly from now, e.g. the rest of
+    # the mission it holds; None: straight on along its heading.
+    predicted_path: tuple[tuple[float, float], ...] | None = None
 
 
 @dataclass(frozen=True)

@@ -18,7 +18,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import HealthCheck, assume, event, given, settings
 from hypothesis import strategies as st
 
 from planner_service.planning.cost import HorizonProblem, Limits, breakdown, evaluate
@@ -35,6 +35,8 @@ BAND = 1e-6  # margins this close to a limit are left out: rounding may fall eit
 
 coord = st.floats(-10.0, 10.0, allow_nan=False, allow_infinity=False)
 offset = st.floats(-6.0, 6.0, allow_nan=False, allow_infinity=False)
+# Small offsets and headings along OT too, so that feasible plans are drawn often enough.
+plan_offset = st.one_of(st.just(0.0), st.floats(-0.2, 0.2), offset)
 
 
 @dataclass(frozen=True)
@@ -66,18 +68,20 @@ def cases(draw: st.DrawFn) -> Case:
         [[draw(st.floats(-0.3, 0.3)), draw(st.floats(-0.3, 0.3))] for _ in range(k)]
     ).reshape(k, 2)
     radius = draw(st.floats(0.2, 4.0))
-    mask = np.array([[draw(st.booleans()) for _ in range(k)] for _ in range(n)]).reshape(n, k)
+    mask = np.array(
+        [[draw(st.booleans()) for _ in range(k)] for _ in range(n)], dtype=bool
+    ).reshape(n, k)
     limits = Limits(
         max_yaw_rad=math.radians(draw(st.floats(5.0, 120.0))),
-        min_segment_km=float(frame.along[frame.active].min(initial=0.0) * 0 + 0.0)
-        if draw(st.booleans())
-        else draw(st.sampled_from([0.1, 0.5, 1.0])),
+        min_segment_km=draw(st.sampled_from([0.0, 0.1, 0.5, 1.0])),
         min_separation_km=draw(st.floats(0.1, 3.0)),
         area_half_width_km=draw(st.floats(5.0, 15.0)),
     )
     problem = HorizonProblem(
         frame=frame,
-        heading_rad=np.array([draw(st.floats(-math.pi, math.pi)) for _ in range(n)]),
+        heading_rad=np.arctan2(*(frame.target - frame.origin).T[::-1])
+        if draw(st.booleans())
+        else np.array([draw(st.floats(-math.pi, math.pi)) for _ in range(n)]),
         threat_pos=threats,
         threat_vel=vel if moving else np.zeros((k, 2)),
         threat_radius_km=np.full(k, radius),
@@ -87,7 +91,7 @@ def cases(draw: st.DrawFn) -> Case:
         separation=draw(st.sampled_from(["time_sync", "same_index"])),
         constrain_initial_turn=draw(st.booleans()),
     )
-    offsets = np.array([[draw(offset) for _ in range(m)] for _ in range(n)])
+    offsets = np.array([[draw(plan_offset) for _ in range(m)] for _ in range(n)])
     return Case(problem, offsets)
 
 
@@ -156,8 +160,9 @@ def test_finite_inputs_give_finite_outputs(case: Case) -> None:
     for value in (b.cost, b.violation, b.yaw_cost, b.length_cost, b.threat_cost):
         assert math.isfinite(value)
     assert all(math.isfinite(v) and v >= 0.0 for v in b.violations.values())
-    # breakdown and evaluate agree on the same plan
-    assert b.cost == ev.cost[0] and b.violation == ev.violation[0]
+    # breakdown and evaluate agree on the same plan (summation order may differ by population)
+    assert math.isclose(b.cost, ev.cost[0], rel_tol=1e-9)
+    assert math.isclose(b.violation, ev.violation[0], rel_tol=1e-9, abs_tol=1e-12)
 
 
 def _margins(case: Case) -> dict[str, float]:
@@ -177,9 +182,15 @@ def _margins(case: Case) -> dict[str, float]:
 @PROPERTY
 @given(cases())
 def test_violation_is_zero_exactly_when_every_constraint_holds(case: Case) -> None:
+    # Decision 8: a UAV whose target is closer than 2 S_min flies straight at it with no
+    # waypoint, and that one segment is exempt from S_min; breakdown's min_segment_km still
+    # reports it, so such swarms are left out here.
+    f, lim = case.problem.frame, case.problem.limits
+    assume(lim.min_segment_km == 0.0 or int(f.waypoints_used.min()) > 0)
     margins = _margins(case)
     assume(all(abs(v) > BAND for v in margins.values() if math.isfinite(v)))
     b = breakdown(case.problem, case.offsets)
+    event("feasible" if b.feasible else "infeasible")
     assert (b.violation == 0.0) == all(v > 0 for v in margins.values())
     assert b.feasible == (b.violation == 0.0)
     for name, margin in margins.items():
