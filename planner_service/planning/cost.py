@@ -403,11 +403,11 @@ class _Paths:
 
     def _same_index_deltas(self) -> tuple[FloatArray, FloatArray]:
         a, b = self.p.index_pairs
-        px, py = self.px[1:-1], self.py[1:-1]
+        inner = self.pts[:, 1:-1]  # (2, m, N, n)
         if self.p.fixed:
-            px = np.concatenate([px, self.c.fixed_x], axis=1)
-            py = np.concatenate([py, self.c.fixed_y], axis=1)
-        return px.take(a, axis=1) - px.take(b, axis=1), py.take(a, axis=1) - py.take(b, axis=1)
+            inner = np.concatenate([inner, self.c.fixed_points], axis=2)
+        delta = inner.take(a, axis=2) - inner.take(b, axis=2)
+        return delta[0], delta[1]
 
     def separation_cost(self) -> FloatArray:
         """Eq. 13's finite branch: Σ over ordered pairs (v, u), i = 1..m, d_min / d(P_vi, P_ui).
@@ -435,7 +435,7 @@ class _Paths:
         segment_excess = np.maximum(lim.min_segment_km - length, 0.0)
         if not c.all_active:
             segment_excess *= c.segment_checked
-        if p.threat_lists.mask.any():
+        if c.has_threats:
             d = self.threat_distance()
             threat = _total(c.threat_radius / np.maximum(d, TINY))
             threat_excess = _total(np.maximum(c.threat_radius - d, 0.0))
@@ -477,6 +477,7 @@ class _Consts:
     segment_checked: FloatArray  # (S, N, n): S_min applies
     basis: tuple[FloatArray, FloatArray, FloatArray]  # stations, normals (2, m, N, n); active
     heading: FloatArray  # (2, N, n) current heading unit vector
+    has_threats: bool
     moving_threats: bool
     threat_pos: FloatArray  # (2, K', S, N, n)
     threat_vel: FloatArray
@@ -484,8 +485,7 @@ class _Consts:
     cumulative: FloatArray  # (S, S) lower-triangular ones: running sum over segments
     lookahead_segments: int
     fixed_lines: FloatArray  # (6, S, F, n): c_x, c_y, w_x, w_y, t0, t1 of fixed tracks
-    fixed_x: FloatArray  # (m, F, n) fixed tracks' points at the waypoint indices
-    fixed_y: FloatArray
+    fixed_points: FloatArray  # (2, m, F, n) fixed tracks' points at the waypoint indices
 
     @classmethod
     def build(cls, p: HorizonProblem, n: int) -> _Consts:
@@ -519,6 +519,7 @@ class _Consts:
                 full(f.active.T),
             ),
             heading=full(np.stack([np.cos(p.heading_rad), np.sin(p.heading_rad)])),
+            has_threats=bool(tl.mask.any()),
             moving_threats=bool(np.any(tl.vx) or np.any(tl.vy)),
             threat_pos=np.stack([per_threat(tl.x), per_threat(tl.y)]),
             threat_vel=np.stack([per_threat(tl.vx), per_threat(tl.vy)]),
@@ -526,8 +527,7 @@ class _Consts:
             cumulative=np.tril(np.ones((f.m + 1, f.m + 1), dtype=dt)),
             lookahead_segments=_segments_in_lookahead(p, f.m + 1),
             fixed_lines=full(np.stack(_fixed_segments(fx, fy, p.speed_kmps)).transpose(0, 2, 1)),
-            fixed_x=full(fx[:, 1:-1].T),
-            fixed_y=full(fy[:, 1:-1].T),
+            fixed_points=full(np.stack([fx[:, 1:-1].T, fy[:, 1:-1].T])),
         )
 
 

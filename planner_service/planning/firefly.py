@@ -192,8 +192,9 @@ class FireflyOptimizer:
             redraw[elite] = False
             # Eq. 14 in logs: argmax_j I_j exp(-γ r_ij) = argmax_j (ln I_j - γ r_ij).
             score = np.sqrt(sq)
-            score *= -gamma_r
-            score += log_light.astype(np.float32)[None, :]
+            if s.gamma != 1.0:
+                score *= gamma_r
+            np.subtract(log_light.astype(np.float32)[None, :], score, out=score)
             score.ravel()[:: n + 1] = -np.inf  # nobody follows itself
             j = np.argmax(score, axis=1)
             attracted = score[rows, j] > log_light
