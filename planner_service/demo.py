@@ -64,12 +64,24 @@ class DemoOptions:
     dropouts: tuple[str, ...] = ()  # uav-sim --dropout SYSID:START_S:DURATION_S
     signing: bool = False  # a fresh key (mode 0600) for both sides, signing required
 
+    @property
+    def faulty(self) -> bool:
+        return any((self.loss, self.delay_ms, self.jitter_ms, self.dup))
+
     def sim_fault_args(self) -> list[str]:
         args = ["--loss", str(self.loss), "--delay-ms", str(self.delay_ms)]
         args += ["--jitter-ms", str(self.jitter_ms), "--dup", str(self.dup)]
         for d in self.dropouts:
             args += ["--dropout", d]
         return args
+
+
+def radio_link(link: LinkConfig, options: DemoOptions) -> LinkConfig:
+    """Mission-protocol timing for the faulty link: wait about two worst round trips, not the
+    spec's 1.5 s. Timeouts are wall clock while the SITL runs ``speed`` times faster, so a lost
+    MISSION_COUNT or final ACK waited out for 1.5 s would cost 1.5 * speed s of flight."""
+    worst_rtt_s = 2.0 * (options.delay_ms + options.jitter_ms) / 1000.0
+    return replace(link, mission_timeout_s=max(0.3, 2.0 * worst_rtt_s), retries=8)
 
 
 def free_udp_port() -> int:
@@ -231,6 +243,8 @@ async def run_demo(options: DemoOptions) -> dict[str, Any]:
             )
 
         extra = options.sim_fault_args()
+        if options.faulty:
+            config = replace(config, links=(radio_link(config.links[0], options),))
         if options.signing:
             key_file = Path(tmp) / "signing.key"
             config = replace(config, signing=Signing(write_key(key_file), require=True))
@@ -322,6 +336,7 @@ def _reliability(options: DemoOptions, status: dict[str, Any]) -> dict[str, Any]
             "dup": options.dup,
             "dropouts": list(options.dropouts),
         },
+        "uploads_accepted_total": sum(u["accepted"] for u in ups),
         "upload_timeouts": sum(u["timeouts"] for u in ups),
         "upload_rejected": sum(u["rejected"] for u in ups),
         "upload_superseded": sum(u["superseded"] for u in ups),

@@ -53,7 +53,7 @@ def engagement_text(s: dict[str, Any]) -> str:
             + (f", dropouts {', '.join(f['dropouts'])}" if f["dropouts"] else "")
         )
         lines.append(
-            f"uploads            accepted {s['uploads_accepted']}, timeouts "
+            f"uploads            accepted {s['uploads_accepted_total']}, timeouts "
             f"{s['upload_timeouts']} (retried next cycle), superseded {s['upload_superseded']}, "
             f"retries {s['upload_retries']}, no-mission re-uploads {s['no_mission_reported']}"
         )

@@ -108,9 +108,7 @@ class HorizonProblem:
             start = np.concatenate([self.frame.origin, fixed])
             gap = np.hypot(*(start[a] - start[b]).T)
             lim = self.limits
-            keep &= (
-                gap <= lim.min_separation_km + 2.0 * self.speed_kmps * self.lookahead_s
-            )
+            keep &= gap <= lim.min_separation_km + 2.0 * self.speed_kmps * self.lookahead_s
         return a[keep], b[keep]
 
     @cached_property
@@ -216,9 +214,13 @@ class PlanBreakdown:
 
 
 def evaluate(problem: HorizonProblem, offsets: FloatArray) -> Evaluation:
-    """Cost and total violation of n plans, offsets (n, N, m) in km, in one vectorised pass."""
-    terms = cost_terms(problem, offsets)
-    return Evaluation(terms.cost, terms.violation)
+    """Cost and total violation of n plans, offsets (n, N, m) in km, in one vectorised pass.
+
+    The same sums as ``cost_terms``, but every term writes into one of two buffers, reduced
+    once each: the optimiser needs only the totals, and at these sizes every numpy call saved
+    is time saved.
+    """
+    return _Paths(problem, offsets).evaluation()
 
 
 def cost_terms(problem: HorizonProblem, offsets: FloatArray) -> Terms:
@@ -423,6 +425,56 @@ class _Paths:
         return (2.0 * self.p.limits.min_separation_km) * _total(inv)
 
     # -- all terms ---------------------------------------------------------------------------
+    def evaluation(self) -> Evaluation:
+        """Weighted cost terms into the rows of one buffer, signed excesses (positive =
+        violated) into another, then one clamp and one reduction each."""
+        p, lim, c = self.p, self.p.limits, self.c
+        rows = c.rows
+        n = self.px.shape[-1]
+        cost = np.empty((rows.cost, n), dtype=c.dtype)
+        over = np.empty((rows.violation, n), dtype=c.dtype)
+        w_yaw, w_len, _, w_sep = p.weights  # w_T is folded into c.weighted_radius
+
+        def into(buf: FloatArray, span: slice, like: FloatArray) -> FloatArray:
+            return buf[span].reshape(like.shape)
+
+        turns = self.turns()
+        yaw = turns[1:]
+        np.multiply(yaw, w_yaw, out=into(cost, rows.yaw, yaw))
+        judged = turns if p.constrain_initial_turn else yaw
+        np.subtract(judged, lim.max_yaw_rad, out=into(over, rows.yaw_excess, judged))
+        length = self.length if c.all_active else self.length * c.seg_active
+        np.multiply(length, w_len, out=into(cost, rows.length, length))
+        short = into(over, rows.segment_excess, length)
+        np.subtract(lim.min_segment_km, length, out=short)
+        if not c.all_active:
+            short *= c.segment_checked
+        if c.has_threats:
+            d = self.threat_distance()
+            np.divide(c.weighted_radius, np.maximum(d, TINY), out=into(cost, rows.threat, d))
+            np.subtract(c.threat_radius, d, out=into(over, rows.threat_excess, d))
+        if p.pairs[0].size:
+            sep = self.separation_distance()
+            np.subtract(lim.min_separation_km, sep, out=into(over, rows.separation_excess, sep))
+        if p.index_pairs[0].size:
+            dx, dy = self._same_index_deltas()
+            d2 = dx * dx
+            d2 += dy * dy
+            np.maximum(d2, TINY, out=d2)
+            inv = np.sqrt(d2, out=d2)
+            np.divide(
+                2.0 * lim.min_separation_km * w_sep, inv, out=into(cost, rows.separation, inv)
+            )
+        inner = self.pts[:, 1:-1]
+        out = into(over, rows.boundary_excess, inner)
+        np.abs(inner, out=out)
+        out -= lim.area_half_width_km
+        if not c.all_active:
+            out *= c.active
+        np.maximum(over, 0.0, out=over)
+        return Evaluation(np.add.reduce(cost, axis=0), np.add.reduce(over, axis=0))
+
+    # -- all terms ---------------------------------------------------------------------------
     def terms(self) -> Terms:
         p, lim, c = self.p, self.p.limits, self.c
         w_yaw, w_len, w_threat, w_sep = p.weights
@@ -482,6 +534,8 @@ class _Consts:
     threat_pos: FloatArray  # (2, K', S, N, n)
     threat_vel: FloatArray
     threat_radius: FloatArray  # r_j, zero on padding and unused segments
+    weighted_radius: FloatArray  # w_T r_j
+    rows: _Rows
     cumulative: FloatArray  # (S, S) lower-triangular ones: running sum over segments
     lookahead_segments: int
     fixed_lines: FloatArray  # (6, S, F, n): c_x, c_y, w_x, w_y, t0, t1 of fixed tracks
@@ -524,11 +578,58 @@ class _Consts:
             threat_pos=np.stack([per_threat(tl.x), per_threat(tl.y)]),
             threat_vel=np.stack([per_threat(tl.vx), per_threat(tl.vy)]),
             threat_radius=per_threat(tl.radius) * full(seg_active)[None],
+            weighted_radius=per_threat(tl.radius) * full(seg_active)[None] * p.weights[2],
+            rows=_Rows.build(p),
             cumulative=np.tril(np.ones((f.m + 1, f.m + 1), dtype=dt)),
             lookahead_segments=_segments_in_lookahead(p, f.m + 1),
             fixed_lines=full(np.stack(_fixed_segments(fx, fy, p.speed_kmps)).transpose(0, 2, 1)),
             fixed_points=full(np.stack([fx[:, 1:-1].T, fy[:, 1:-1].T])),
         )
+
+
+@dataclass(frozen=True)
+class _Rows:
+    """Where each term sits in ``_Paths.evaluation``'s two buffers (rows of n candidates)."""
+
+    cost: int
+    violation: int
+    yaw: slice
+    length: slice
+    threat: slice
+    separation: slice
+    yaw_excess: slice
+    segment_excess: slice
+    threat_excess: slice
+    separation_excess: slice
+    boundary_excess: slice
+
+    @classmethod
+    def build(cls, p: HorizonProblem) -> _Rows:
+        n_uavs, m = p.frame.n_uavs, p.frame.m
+        s = m + 1
+        threats = p.threat_lists.mask.shape[1] * s * n_uavs if p.threat_lists.mask.any() else 0
+        judged = (s if p.constrain_initial_turn else m) * n_uavs
+        cost = _spans(
+            yaw=m * n_uavs, length=s * n_uavs, threat=threats, separation=m * p.index_pairs[0].size
+        )
+        over = _spans(
+            yaw_excess=judged,
+            segment_excess=s * n_uavs,
+            threat_excess=threats,
+            separation_excess=p.pairs[0].size,
+            boundary_excess=2 * m * n_uavs,
+        )
+        return cls(cost=cost.pop("_end").stop, violation=over.pop("_end").stop, **cost, **over)
+
+
+def _spans(**sizes: int) -> dict[str, slice]:
+    """Consecutive row ranges of the given sizes, and their end under ``_end``."""
+    out, start = {}, 0
+    for name, size in sizes.items():
+        out[name] = slice(start, start + size)
+        start += size
+    out["_end"] = slice(start, start)
+    return out
 
 
 def _resample(v: FloatArray, q: int) -> FloatArray:

@@ -246,3 +246,22 @@ def _sample(path: np.ndarray, speed: float, dt: float) -> np.ndarray:
     cum = np.concatenate([[0.0], np.cumsum(np.linalg.norm(seg, axis=1))])
     s = np.arange(0.0, cum[-1], speed * dt)
     return np.column_stack([np.interp(s, cum, path[:, 0]), np.interp(s, cum, path[:, 1])])
+
+
+@pytest.mark.parametrize("separation", ["time_sync", "same_index"])
+def test_fused_evaluation_equals_the_sum_of_its_terms(separation):
+    from planner_service.planning.cost import FixedTrack, cost_terms
+
+    origins = [[-9.8, -9.8], [-8.0, -9.0], [2.0, 2.0]]
+    targets = [[4.0, 4.0], [-6.0, 4.0], [3.2, 2.4]]  # the third is close: fewer waypoints
+    fixed = (FixedTrack(np.array([-9.0, -9.0]), np.array([-9.5, 5.0])),)
+    p = problem(
+        origins, targets, threats=[[-4, -4], [4, -4], [-4, 4]], separation=separation,
+        fixed=fixed,
+    )  # fmt: skip
+    assert not p.frame.active.all() and p.pairs[0].size > 0
+    offsets = np.random.default_rng(2).uniform(-6, 6, size=(30, 3, 4))
+    fused, terms = evaluate(p, offsets), cost_terms(p, offsets)
+    np.testing.assert_allclose(fused.cost, terms.cost, rtol=1e-12)
+    np.testing.assert_allclose(fused.violation, terms.violation, rtol=1e-12, atol=1e-12)
+    assert (fused.violation > 0).all() and np.ptp(fused.violation) > 1.0
