@@ -337,6 +337,7 @@ def _reliability(options: DemoOptions, status: dict[str, Any]) -> dict[str, Any]
             "dropouts": list(options.dropouts),
         },
         "uploads_accepted_total": sum(u["accepted"] for u in ups),
+        "upload_retries_total": sum(u["retries"] for u in ups),
         "upload_timeouts": sum(u["timeouts"] for u in ups),
         "upload_rejected": sum(u["rejected"] for u in ups),
         "upload_superseded": sum(u["superseded"] for u in ups),

@@ -55,7 +55,7 @@ def engagement_text(s: dict[str, Any]) -> str:
         lines.append(
             f"uploads            accepted {s['uploads_accepted_total']}, timeouts "
             f"{s['upload_timeouts']} (retried next cycle), superseded {s['upload_superseded']}, "
-            f"retries {s['upload_retries']}, no-mission re-uploads {s['no_mission_reported']}"
+            f"retries {s['upload_retries_total']}, no-mission re-uploads {s['no_mission_reported']}"
         )
     return "\n".join(lines)
 
