@@ -260,12 +260,24 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     return 0 if summary["outcome"] == "success" else 1
 
 
+def _km(value: float) -> str:
+    """A planned closest approach; none within the look-ahead shows as '-'."""
+    return "   -   " if math.isinf(value) else f"{value:5.2f}km"
+
+
 def _progress_line(record: Any, strikes: int, uavs: int) -> None:
     cost = "   -   " if record.cost is None else f"{record.cost:7.3f}"
     viol = "  -  " if record.violation is None else f"{record.violation:.3f}"
+    b = record.breakdown
+    margins = (
+        ""
+        if b is None
+        else f"  plan: threat>={_km(b.min_threat_distance_km)} sep>={_km(b.min_separation_km)} "
+        f"yaw<={b.max_yaw_deg:4.1f}deg"
+    )
     print(
         f"t={record.t_s:6.1f}s  planned={record.planned}  cost={cost}  violation={viol}  "
-        f"plan={record.plan_ms:6.1f}ms  strikes={strikes}/{uavs}",
+        f"plan={record.plan_ms:6.1f}ms  strikes={strikes}/{uavs}{margins}",
         flush=True,
     )
 

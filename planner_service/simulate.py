@@ -14,6 +14,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from planner_service.planning.cost import PlanBreakdown
 from planner_service.planning.rhc import CyclePlan, RhcPlanner
 from planner_service.planning.snapshot import EnemyState, OwnState, Snapshot
 from sim.referee import Referee, Verdict
@@ -28,6 +29,7 @@ class CycleRecord:
     cost: float | None
     violation: float | None
     planned: int
+    breakdown: PlanBreakdown | None = None  # the chosen plan's terms and margins
 
 
 @dataclass
@@ -118,6 +120,7 @@ def run_engagement(
             cost=plan.result.cost if plan.result else None,
             violation=plan.result.violation if plan.result else None,
             planned=len(plan.plans),
+            breakdown=plan.breakdown,
         )
         cycles.append(record)
         if keep_plans:
