@@ -80,7 +80,8 @@ class PlannerParams:
     offset_bound_km: float = 10.0  # |y'_k| <= bound
     weights: tuple[float, float, float, float] = (0.2, 0.2, 0.3, 0.3)
     separation: str = "time_sync"
-    lookahead_s: float = 30.0
+    lookahead_s: float = 20.0  # separation is judged this far ahead (both UAVs replan)
+    threat_lookahead_s: float = 30.0  # threats that cannot reach a UAV within it are left out
     threat_model: str = "constant_velocity"
     target_model: str = "intercept"  # "current" = the paper's T(t_k)
     max_lead_s: float = 120.0
@@ -259,8 +260,9 @@ def _read_planner(f: Fields) -> PlannerParams:
         offset_bound_km=f.number("offset_bound_km", d.offset_bound_km, lo=0.0, lo_open=True),
         weights=weights,
         separation=f.string("separation", d.separation, choices=SEPARATION_MODES),
-        lookahead_s=f.number(
-            "lookahead_s", d.lookahead_s, lo=0.0, lo_open=True
+        lookahead_s=f.number("lookahead_s", d.lookahead_s, lo=0.0, lo_open=True),
+        threat_lookahead_s=f.number(
+            "threat_lookahead_s", d.threat_lookahead_s, lo=0.0, lo_open=True
         ),
         threat_model=f.string("threat_model", d.threat_model, choices=THREAT_MODELS),
         target_model=f.string("target_model", d.target_model, choices=TARGET_MODELS),

@@ -68,7 +68,8 @@ class HorizonProblem:
     speed_kmps: float
     weights: tuple[float, float, float, float] = (0.2, 0.2, 0.3, 0.3)
     separation: str = "time_sync"
-    lookahead_s: float = 30.0
+    lookahead_s: float = 20.0  # separation look-ahead (own UAVs: both replan every Δt)
+    threat_lookahead_s: float = 30.0  # threats' look-ahead (they do not give way)
     constrain_initial_turn: bool = True
     offset_bound_km: float = 10.0
     fixed: tuple[FixedTrack, ...] = field(default_factory=tuple)
@@ -142,7 +143,7 @@ class ThreatLists:
             p.frame.origin[:, None, 1] - p.threat_pos[None, :, 1],
         ).reshape(n_uavs, -1)
         threat_speed = np.hypot(p.threat_vel[:, 0], p.threat_vel[:, 1])
-        reach = p.threat_radius_km + (p.speed_kmps + threat_speed) * p.lookahead_s
+        reach = p.threat_radius_km + (p.speed_kmps + threat_speed) * p.threat_lookahead_s
         applies = p.threat_mask & (gap <= reach[None, :])
         count = int(applies.sum(axis=1).max()) if applies.size else 0
         idx = np.zeros((n_uavs, count), dtype=int)
@@ -396,11 +397,21 @@ class _Paths:
         # Closed-form CPA inside every common window (BlueSky's state-based detector):
         # t_cpa = -(r · v) / |v|², clamped to the window.
         rx, ry, dvx, dvy, span = self._pair_windows()
-        t_cpa = (rx * dvx + ry * dvy) / np.maximum(dvx * dvx + dvy * dvy, TINY)
-        np.clip(t_cpa, -np.maximum(span, 0.0), 0.0, out=t_cpa)  # holds -t_cpa
-        ex, ey = rx - dvx * t_cpa, ry - dvy * t_cpa
-        d2 = ex * ex + ey * ey
-        d2[span < 0.0] = np.inf
+        vv = dvx * dvx
+        vv += dvy * dvy
+        np.maximum(vv, TINY, out=vv)
+        t_cpa = rx * dvx
+        t_cpa += ry * dvy
+        t_cpa /= vv  # minus the time of closest approach from the window's start
+        apart = span < 0.0  # the two segments are never flown at the same time
+        np.maximum(span, 0.0, out=span)
+        np.minimum(t_cpa, 0.0, out=t_cpa)
+        np.maximum(t_cpa, -span, out=t_cpa)
+        rx -= dvx * t_cpa
+        ry -= dvy * t_cpa
+        d2 = rx * rx
+        d2 += ry * ry
+        np.copyto(d2, np.inf, where=apart)
         return np.sqrt(d2.min(axis=(0, 1)))
 
     def _same_index_deltas(self) -> tuple[FloatArray, FloatArray]:

@@ -122,6 +122,7 @@ def build_problem(
         weights=params.weights,
         separation=params.separation,
         lookahead_s=params.lookahead_s,
+        threat_lookahead_s=params.threat_lookahead_s,
         constrain_initial_turn=params.constrain_initial_turn,
         offset_bound_km=params.offset_bound_km,
         fixed=fixed,

@@ -56,7 +56,7 @@ def test_known_threat_distance_and_cost_eq_4_12():
 
 
 def test_threat_beyond_segment_end_uses_the_end_point():
-    p = problem([[0, 0]], [[10, 0]], threats=[[14, 0]], lookahead_s=1e6)
+    p = problem([[0, 0]], [[10, 0]], threats=[[14, 0]], threat_lookahead_s=1e6)
     assert breakdown(p, np.zeros((1, 4))).min_threat_distance_km == pytest.approx(4.0)
 
 
@@ -102,7 +102,9 @@ def test_time_sync_sees_a_crossing_that_same_index_misses():
     # Two UAVs crossing at the same moment at (5, 0): same-index waypoints are 2 km apart.
     origins = [[0.0, 0.0], [5.0, -5.0]]
     targets = [[10.0, 0.0], [5.0, 5.0]]
-    sync = breakdown(problem(origins, targets, separation="time_sync"), np.zeros((2, 4)))
+    sync = breakdown(
+        problem(origins, targets, separation="time_sync", lookahead_s=30.0), np.zeros((2, 4))
+    )
     same = breakdown(problem(origins, targets, separation="same_index"), np.zeros((2, 4)))
     assert sync.min_separation_km == pytest.approx(0.0, abs=1e-9)
     assert same.min_separation_km > 1.0
@@ -126,8 +128,9 @@ def test_lookahead_limits_the_time_sync_check():
 
 
 def test_pairs_too_far_apart_to_meet_within_the_lookahead_are_not_checked():
-    far = problem([[0.0, 0.0], [0.0, 14.0]], [[10.0, 0.0], [10.0, 14.0]])  # 14 > 1 + 2*0.2*30
-    near = problem([[0.0, 0.0], [0.0, 12.0]], [[10.0, 0.0], [10.0, 12.0]])
+    # Reach at the default 20 s: 1 + 2 * 0.2 * 20 = 9 km.
+    far = problem([[0.0, 0.0], [0.0, 9.5]], [[10.0, 0.0], [10.0, 9.5]])
+    near = problem([[0.0, 0.0], [0.0, 8.5]], [[10.0, 0.0], [10.0, 8.5]])
     assert far.pairs[0].size == 0 and near.pairs[0].size == 1
     assert far.index_pairs[0].size == 1  # eq. 13's cost term still sees every pair
 
@@ -207,7 +210,7 @@ def test_vectorised_cost_equals_plain_loop_reference(precision):
         mask=mask,
         separation="same_index",
         precision=precision,
-        lookahead_s=1e6,  # every threat in reach: the reference has no broad phase
+        threat_lookahead_s=1e6,  # every threat in reach: the reference has no broad phase
     )
     rng = np.random.default_rng(11)
     offsets = rng.uniform(-10, 10, size=(25, 4, 4))
