@@ -80,7 +80,7 @@ class PlannerParams:
     offset_bound_km: float = 10.0  # |y'_k| <= bound
     weights: tuple[float, float, float, float] = (0.2, 0.2, 0.3, 0.3)
     separation: str = "time_sync"
-    lookahead_s: float = 20.0  # separation is judged this far ahead (both UAVs replan)
+    lookahead_s: float = 30.0  # separation is judged this far ahead
     threat_lookahead_s: float = 30.0  # threats that cannot reach a UAV within it are left out
     threat_model: str = "constant_velocity"
     target_model: str = "intercept"  # "current" = the paper's T(t_k)

@@ -16,9 +16,11 @@ Decisions (DESIGN.md):
 - 5: the turn at O from the current heading is constrained too (``constrain_initial_turn``).
 - 6: ``separation="time_sync"`` (default) flies every path at the common speed from t = 0 and
   takes the closed-form closest point of approach (CPA) over every window where both UAVs fly
-  straight, up to ``lookahead_s`` ahead (as ATC conflict detection does; the plan is
-  re-solved every Δt, so a conflict further out is met again in later cycles, long before it
-  can happen). ``"same_index"`` is the paper's literal eq. 6. The cost term is eq. 13 in both.
+  straight, up to ``lookahead_s`` (30 s) ahead, as ATC conflict detection does: the plan is
+  re-solved every Δt by both UAVs, so a conflict further out is met again in later cycles,
+  long before it can happen. 20 s made late cycles 2.5x cheaper, but without the warm start
+  the closest approach between own UAVs over 20 seeds fell from 2.48 km to 0.35 km.
+  ``"same_index"`` is the paper's literal eq. 6. The cost term is eq. 13 in both.
 - 7: threats move at their measured velocity over the plan's time (``threat_vel``); zero
   velocities give the paper's static threats, where the CPA reduces exactly to eq. 4.
 """
@@ -68,7 +70,7 @@ class HorizonProblem:
     speed_kmps: float
     weights: tuple[float, float, float, float] = (0.2, 0.2, 0.3, 0.3)
     separation: str = "time_sync"
-    lookahead_s: float = 20.0  # separation look-ahead (own UAVs: both replan every Δt)
+    lookahead_s: float = 30.0  # separation look-ahead
     threat_lookahead_s: float = 30.0  # threats' look-ahead (they do not give way)
     constrain_initial_turn: bool = True
     offset_bound_km: float = 10.0

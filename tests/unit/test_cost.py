@@ -128,9 +128,9 @@ def test_lookahead_limits_the_time_sync_check():
 
 
 def test_pairs_too_far_apart_to_meet_within_the_lookahead_are_not_checked():
-    # Reach at the default 20 s: 1 + 2 * 0.2 * 20 = 9 km.
-    far = problem([[0.0, 0.0], [0.0, 9.5]], [[10.0, 0.0], [10.0, 9.5]])
-    near = problem([[0.0, 0.0], [0.0, 8.5]], [[10.0, 0.0], [10.0, 8.5]])
+    # Reach at the default 30 s: 1 + 2 * 0.2 * 30 = 13 km.
+    far = problem([[0.0, 0.0], [0.0, 13.5]], [[10.0, 0.0], [10.0, 13.5]])
+    near = problem([[0.0, 0.0], [0.0, 12.5]], [[10.0, 0.0], [10.0, 12.5]])
     assert far.pairs[0].size == 0 and near.pairs[0].size == 1
     assert far.index_pairs[0].size == 1  # eq. 13's cost term still sees every pair
 
