@@ -19,7 +19,7 @@ Decisions (DESIGN.md):
   straight, up to ``lookahead_s`` (30 s) ahead, as ATC conflict detection does: the plan is
   re-solved every Δt by both UAVs, so a conflict further out is met again in later cycles,
   long before it can happen. 20 s made late cycles 2.5x cheaper, but without the warm start
-  the closest approach between own UAVs over 20 seeds fell from 2.48 km to 0.35 km.
+  the closest approach between own UAVs over 20 seeds fell to 0.35 km (1.0-2.5 km at 30 s).
   ``"same_index"`` is the paper's literal eq. 6. The cost term is eq. 13 in both.
 - 7: threats move at their measured velocity over the plan's time (``threat_vel``); zero
   velocities give the paper's static threats, where the CPA reduces exactly to eq. 4.
