@@ -18,6 +18,7 @@ from swarm_common.scenario import (
     GeoOrigin,
     PlannerParams,
     Rules,
+    check_assignment,
     load_scenario,
     read_origin,
     read_planner_params,
@@ -310,14 +311,7 @@ def _check_identities(c: Config, path: str | Path) -> None:
             if e.icao in icaos:
                 raise ConfigError(path, f"enemies[{i}].icao", f"duplicate ICAO address {e.icao:#x}")
             icaos.add(e.icao)
-    enemy_ids = {e.id for e in c.enemies}
-    targets: set[str] = set()
-    for i, u in enumerate(c.own):
-        if u.target not in enemy_ids:
-            raise ConfigError(path, f"own[{i}].target", f"no enemy has id {u.target!r}")
-        if u.target in targets:
-            raise ConfigError(path, f"own[{i}].target", f"{u.target!r} is assigned twice")
-        targets.add(u.target)
+    check_assignment(path, [u.target for u in c.own], {e.id for e in c.enemies})
     seen: set[Endpoint] = set()
     for i, link in enumerate(c.links):
         if link.endpoint in seen:

@@ -298,14 +298,18 @@ def _check_identities(s: Scenario, path: str | Path) -> None:
                 )
             seen[item.id] = key
             sysids[item.sysid] = item.id
-    enemy_ids = {e.id for e in s.enemies}
-    targets: set[str] = set()
-    for i, o in enumerate(s.own):
-        if o.target not in enemy_ids:
-            raise ConfigError(path, f"own[{i}].target", f"no enemy has id {o.target!r}")
-        if o.target in targets:
-            raise ConfigError(path, f"own[{i}].target", f"{o.target!r} is assigned twice")
-        targets.add(o.target)
+    check_assignment(path, [o.target for o in s.own], {e.id for e in s.enemies})
+
+
+def check_assignment(path: str | Path, targets: list[str], enemy_ids: set[str]) -> None:
+    """Every own UAV's target (``own[i].target``) is a known enemy, and no enemy twice."""
+    assigned: set[str] = set()
+    for i, target in enumerate(targets):
+        if target not in enemy_ids:
+            raise ConfigError(path, f"own[{i}].target", f"no enemy has id {target!r}")
+        if target in assigned:
+            raise ConfigError(path, f"own[{i}].target", f"{target!r} is assigned twice")
+        assigned.add(target)
 
 
 def read_rules(f: Fields) -> Rules:
