@@ -35,6 +35,7 @@ import numpy as np
 from planner_service.planning.equal_step import BoolArray, EqualStepFrame, FloatArray
 
 TINY = 1e-9
+TWO_PI = 2.0 * np.pi
 
 
 @dataclass(frozen=True)
@@ -304,12 +305,12 @@ class _Paths:
     def turns(self) -> FloatArray:
         """|Δφ| at O (index 0, from the current heading) and at P_1..P_m: (S, N, n).
 
-        atan2(cross, dot) of consecutive legs is the signed turn, already in (-π, π].
+        From the heading of every leg, φ = atan2(dy, dx): |Δφ| folded into [0, π].
         """
-        a, b = self.legs[:, :-1], self.legs[:, 1:]
-        prod = a * b
-        cross = a[0] * b[1] - a[1] * b[0]
-        turn = np.abs(np.arctan2(cross, prod[0] + prod[1]))
+        heading = np.arctan2(self.legs[1], self.legs[0])
+        turn = heading[1:] - heading[:-1]
+        np.abs(turn, out=turn)
+        np.minimum(turn, TWO_PI - turn, out=turn)
         if not self.c.all_active:
             turn[1:] *= self.c.active
         return turn
@@ -347,23 +348,36 @@ class _Paths:
         """
         c = self.c
         start, seg = self.pts[:, None, :-1], self.seg[:, None]  # (2, 1, S, N, n)
+        # In place wherever possible: fewer temporaries is what makes this faster.
         if c.moving_threats:
-            t0, t1 = self.segment_times()
-            rel = start - (c.threat_pos + c.threat_vel * t0)
-            seg = seg - c.threat_vel * (t1 - t0)
+            # The UAV starts segment i after flying C_i = S_1 + ... + S_{i-1} at speed V, when
+            # threat j is at T_j + (v_j / V) C_i, and while it flies S_i the threat drifts
+            # (v_j / V) S_i: both relative quantities need only the path lengths.
+            flown = self.c.flown_before @ self.length.reshape(self.length.shape[0], -1)
+            rel = c.threat_drift * flown.reshape(self.length.shape)
+            rel += c.threat_pos
+            np.subtract(start, rel, out=rel)
+            drift = c.threat_drift * self.length
+            seg = np.subtract(seg, drift, out=drift)
             sq = np.square(seg)
-            dd = np.maximum(sq[0] + sq[1], TINY)
+            dd = sq[0]
+            dd += sq[1]
+            np.maximum(dd, TINY, out=dd)
         else:
             rel = start - c.threat_pos
             dd = np.maximum(self.length_sq, TINY)
         prod = rel * seg
-        u = prod[0] + prod[1]
+        u = prod[0]
+        u += prod[1]
         u /= dd
         np.minimum(u, 0.0, out=u)  # minus the foot parameter, clamped to [-1, 0]
         np.maximum(u, -1.0, out=u)
-        rel -= u * seg
+        prod = np.multiply(u, seg, out=prod)
+        rel -= prod
         np.square(rel, out=rel)
-        return np.sqrt(rel[0] + rel[1])
+        d = rel[0]
+        d += rel[1]
+        return np.sqrt(d, out=d)
 
     # -- eq. 6, 13 ---------------------------------------------------------------------------
     def _pair_windows(self) -> tuple[FloatArray, ...]:
@@ -417,11 +431,11 @@ class _Paths:
         return np.sqrt(d2.min(axis=(0, 1)))
 
     def _same_index_deltas(self) -> tuple[FloatArray, FloatArray]:
-        a, b = self.p.index_pairs
-        inner = self.pts[:, 1:-1]  # (2, m, N, n)
+        """P_ai - P_bi for every pair (a, b) of ``index_pairs`` and i = 1..m, x and y (m, P, n):
+        a product with the pairs' ±1 incidence matrix, plus the fixed tracks' constant part."""
+        delta = self.c.pair_incidence @ self.pts[:, 1:-1]
         if self.p.fixed:
-            inner = np.concatenate([inner, self.c.fixed_points], axis=2)
-        delta = inner.take(a, axis=2) - inner.take(b, axis=2)
+            delta += self.c.fixed_pair_part
         return delta[0], delta[1]
 
     def separation_cost(self) -> FloatArray:
@@ -485,7 +499,8 @@ class _Paths:
         if not c.all_active:
             out *= c.active
         np.maximum(over, 0.0, out=over)
-        return Evaluation(np.add.reduce(cost, axis=0), np.add.reduce(over, axis=0))
+        # Column sums as products with a row of ones: BLAS does them 3x faster than add.reduce.
+        return Evaluation(c.ones_cost @ cost, c.ones_violation @ over)
 
     # -- all terms ---------------------------------------------------------------------------
     def terms(self) -> Terms:
@@ -545,14 +560,18 @@ class _Consts:
     has_threats: bool
     moving_threats: bool
     threat_pos: FloatArray  # (2, K', S, N, n)
-    threat_vel: FloatArray
+    threat_drift: FloatArray  # v_j / V, (2, K', S, N, n)
     threat_radius: FloatArray  # r_j, zero on padding and unused segments
     weighted_radius: FloatArray  # w_T r_j
     rows: _Rows
     cumulative: FloatArray  # (S, S) lower-triangular ones: running sum over segments
+    flown_before: FloatArray  # (S, S) strictly lower-triangular ones
+    ones_cost: FloatArray  # (rows.cost,)
+    ones_violation: FloatArray  # (rows.violation,)
     lookahead_segments: int
     fixed_lines: FloatArray  # (6, S, F, n): c_x, c_y, w_x, w_y, t0, t1 of fixed tracks
-    fixed_points: FloatArray  # (2, m, F, n) fixed tracks' points at the waypoint indices
+    pair_incidence: FloatArray  # (P, N): +1 at a, -1 at b for each index pair with b planned
+    fixed_pair_part: FloatArray  # (2, m, P, n): -F_b at the waypoint indices where b is fixed
 
     @classmethod
     def build(cls, p: HorizonProblem, n: int) -> _Consts:
@@ -574,6 +593,8 @@ class _Consts:
             return full(np.broadcast_to(x.T[:, None, :], (x.shape[1], f.m + 1, x.shape[0])))
 
         sx, sy = f.stations
+        rows = _Rows.build(p)
+        incidence, fixed_part = _pair_parts(p.index_pairs, f.n_uavs, fx[:, 1:-1], fy[:, 1:-1])
         return cls(
             dtype=dt,
             all_active=bool(f.active.all()),
@@ -589,14 +610,18 @@ class _Consts:
             has_threats=bool(tl.mask.any()),
             moving_threats=bool(np.any(tl.vx) or np.any(tl.vy)),
             threat_pos=np.stack([per_threat(tl.x), per_threat(tl.y)]),
-            threat_vel=np.stack([per_threat(tl.vx), per_threat(tl.vy)]),
+            threat_drift=np.stack([per_threat(tl.vx), per_threat(tl.vy)]) / p.speed_kmps,
             threat_radius=per_threat(tl.radius) * full(seg_active)[None],
             weighted_radius=per_threat(tl.radius) * full(seg_active)[None] * p.weights[2],
-            rows=_Rows.build(p),
+            rows=rows,
             cumulative=np.tril(np.ones((f.m + 1, f.m + 1), dtype=dt)),
+            flown_before=np.tril(np.ones((f.m + 1, f.m + 1), dtype=dt), k=-1),
+            ones_cost=np.ones(rows.cost, dtype=dt),
+            ones_violation=np.ones(rows.violation, dtype=dt),
             lookahead_segments=_segments_in_lookahead(p, f.m + 1),
             fixed_lines=full(np.stack(_fixed_segments(fx, fy, p.speed_kmps)).transpose(0, 2, 1)),
-            fixed_points=full(np.stack([fx[:, 1:-1].T, fy[:, 1:-1].T])),
+            pair_incidence=incidence.astype(dt),
+            fixed_pair_part=full(fixed_part),
         )
 
 
@@ -643,6 +668,26 @@ def _spans(**sizes: int) -> dict[str, slice]:
         start += size
     out["_end"] = slice(start, start)
     return out
+
+
+def _pair_parts(
+    pairs: tuple[np.ndarray, np.ndarray], n_uavs: int, fx: FloatArray, fy: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """P_a - P_b = incidence @ planned points + fixed part, for pairs (a, b), a planned.
+
+    Returns the incidence (P, N) and the fixed part (2, m, P): -F_b where b is a fixed track.
+    """
+    a, b = pairs
+    rows = np.arange(a.size)
+    incidence = np.zeros((a.size, n_uavs))
+    incidence[rows, a] = 1.0
+    planned = b < n_uavs
+    incidence[rows[planned], b[planned]] = -1.0
+    fixed_part = np.zeros((2, fx.shape[1], a.size))
+    fixed = rows[~planned]
+    fixed_part[0][:, fixed] = -fx[b[fixed] - n_uavs].T
+    fixed_part[1][:, fixed] = -fy[b[fixed] - n_uavs].T
+    return incidence, fixed_part
 
 
 def _resample(v: FloatArray, q: int) -> FloatArray:

@@ -20,6 +20,7 @@ DESIGN.md decision 8: when d < S_min for a UAV, it uses fewer waypoints m_v = fl
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from numpy.typing import NDArray
@@ -46,6 +47,10 @@ class EqualStepFrame:
     @property
     def m(self) -> int:
         return int(self.along.shape[1])
+
+    @cached_property
+    def all_active(self) -> bool:
+        return bool(self.active.all())
 
     @property
     def waypoints_used(self) -> NDArray[np.int64]:
@@ -102,7 +107,7 @@ class EqualStepFrame:
             active: np.ndarray = self.active.T[:, :, None]
         else:
             stations, normal, active = basis
-        if not self.active.all():
+        if not self.all_active:
             y = y * active
         q, n = self.m + 2, y.shape[-1]
         pts = np.empty((2, q, self.n_uavs, n), dtype=y.dtype)

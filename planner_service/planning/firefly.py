@@ -39,13 +39,15 @@ ever seen is returned.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from threadpoolctl import threadpool_limits
+from threadpoolctl import ThreadpoolController
 
 from planner_service.planning.equal_step import FloatArray
+from planner_service.planning.heap import retain_freed_memory
 
 Objective = Callable[[FloatArray], tuple[FloatArray, FloatArray]]
 """Maps positions (n, D) in km to (cost, violation), each (n,)."""
@@ -106,17 +108,24 @@ def deb_order(cost: FloatArray, violation: FloatArray) -> np.ndarray:
 
 
 def normalised_sq_distances(u: FloatArray) -> FloatArray:
-    """r_ij² = |u_i - u_j|² / D for all pairs, (n, n), through one matrix product.
+    """r_ij² = |u_i - u_j|² / D for all pairs, (n, n), as one matrix product.
 
-    In float32: the distances only choose whom to follow and how far, and flag crowding;
-    the positions themselves stay in float64.
+    |u_i - u_j|² = |u_i|² + |u_j|² - 2 u_i · u_j: with a_i = (-2 u_i, |u_i|², 1) / D and
+    b_j = (u_j, 1, |u_j|²), a_i · b_j is the whole of it. In float32: the distances only choose
+    whom to follow and how far, and flag crowding; the positions themselves stay in float64.
     """
-    w = (u * np.sqrt(2.0 / u.shape[1])).astype(np.float32)  # w_i · w_j = 2 u_i · u_j / D
-    half_norm = 0.5 * (w * w).sum(axis=1)  # |u_i|² / D
-    d2 = w @ w.T
-    np.subtract(half_norm[:, None], d2, out=d2)
-    d2 += half_norm[None, :]
-    np.maximum(d2, 0.0, out=d2)
+    n, d = u.shape
+    sq_norm = np.einsum("ij,ij->i", u, u)
+    a = np.empty((n, d + 2), dtype=np.float32)
+    np.multiply(u, -2.0 / d, out=a[:, :d], casting="same_kind")
+    np.multiply(sq_norm, 1.0 / d, out=a[:, d], casting="same_kind")
+    a[:, d + 1] = 1.0 / d
+    b_t = np.empty((d + 2, n), dtype=np.float32)
+    b_t[:d] = u.T
+    b_t[d] = 1.0
+    b_t[d + 1] = sq_norm
+    d2 = a @ b_t
+    np.maximum(d2, 0.0, out=d2)  # rounding can leave -1e-8 where u_i = u_j
     return d2
 
 
@@ -125,12 +134,24 @@ def crowded_subgroups(sq_dist: FloatArray, d_near: float, fraction: float) -> np
     others. ``sq_dist`` are squared distances in the unit of ``d_near``."""
     n = sq_dist.shape[0]
     near = sq_dist < d_near * d_near
-    # Every firefly is within d_near of itself: count the others only.
-    crowded = np.count_nonzero(near, axis=1) - near.diagonal() > n * fraction
+    limit = n * fraction
+    # Every firefly is within d_near of itself: count the others only. A crowded firefly alone
+    # has more than n·C near pairs, so few near pairs in all settles it without the row sums.
+    if np.count_nonzero(near) - np.count_nonzero(near.diagonal()) <= limit:
+        return np.zeros(n, dtype=bool)
+    # Counting by products with float32 0/1 (exact up to 2^24) is 2-3x faster than reductions.
+    adjacent = near.astype(np.float32)
+    np.fill_diagonal(adjacent, 0.0)
+    crowded = adjacent @ np.ones(n, dtype=np.float32) > limit
     if not crowded.any():
         return crowded
-    np.fill_diagonal(near, False)
-    return crowded | near[crowded].any(axis=0)
+    return crowded | (crowded.astype(np.float32) @ adjacent > 0.0)
+
+
+@functools.cache
+def _threadpools() -> ThreadpoolController:
+    """Found once per process: looking the libraries up costs 0.3 ms, 1 % of a cycle."""
+    return ThreadpoolController()
 
 
 class FireflyOptimizer:
@@ -150,7 +171,8 @@ class FireflyOptimizer:
         """Run t_max iterations. ``initial`` (k, D) km seeds the first k fireflies."""
         # One BLAS thread: the products here are small, and a second OpenBLAS thread only
         # fights the main one for the core (N = 16: 1.4 s a cycle with it, 0.4 s without).
-        with threadpool_limits(limits=1, user_api="blas"):
+        retain_freed_memory()
+        with _threadpools().limit(limits=1, user_api="blas"):
             return self._minimize(objective, dimension, bound, rng, initial)
 
     def _minimize(
@@ -175,10 +197,13 @@ class FireflyOptimizer:
         hist_c, hist_v = [best_cost], [best_viol]
         d_near_unit = s.d_near / 1000.0  # r_ij is already relative to the bound
         reinitialised = 0
-        rows = np.arange(n)
-        gamma_r = np.float32(s.gamma)
+        row_start = np.arange(n) * n  # flat index of each row of an (n, n) matrix
+        diagonal = row_start + np.arange(n)
+        # ln I_i0 = ln(1 - rank_i / n), in float32 like the distances it is compared with.
+        log_light_by_rank = np.log1p(-np.arange(n) / n).astype(np.float32)
+        log_light = np.empty(n, dtype=np.float32)
         for k in range(s.iterations):
-            log_light = np.log(brightness(order))
+            log_light[order] = log_light_by_rank
             elite = int(order[0])
             sq = normalised_sq_distances(u)
             # 4.2.1 on the positions the last location update produced: crowded subgroups
@@ -193,19 +218,24 @@ class FireflyOptimizer:
             # Eq. 14 in logs: argmax_j I_j exp(-γ r_ij) = argmax_j (ln I_j - γ r_ij).
             score = np.sqrt(sq)
             if s.gamma != 1.0:
-                score *= gamma_r
-            np.subtract(log_light.astype(np.float32)[None, :], score, out=score)
-            score.ravel()[:: n + 1] = -np.inf  # nobody follows itself
+                score *= np.float32(s.gamma)
+            np.subtract(log_light, score, out=score)  # row i: ln I_j - γ r_ij over j
+            score.put(diagonal, -np.inf)  # nobody follows itself
             j = np.argmax(score, axis=1)
-            attracted = score[rows, j] > log_light
-            beta = s.beta0 * np.exp(-s.gamma * sq[rows, j].astype(float))  # eq. 17
-            draws = rng.random(size=(2, n, d), dtype=np.float32)
-            step = u[j] - u
+            followed = row_start + j
+            attracted = score.take(followed) > log_light
+            beta = s.beta0 * np.exp(-s.gamma * sq.take(followed).astype(float))  # eq. 17
+            # One draw per coordinate serves both moves, since a firefly makes only one of
+            # them: S^k of eq. 18 where it is attracted, λ = 2 draw - 1 of eq. 15 where not.
+            draw = rng.random((n, d))
+            toward = u.take(j, axis=0) - u
             if s.variant == "ifa":
-                step *= draws[0]  # eq. 18's S^k
+                toward *= draw
+            toward *= beta[:, None]
             alpha = s.alpha * s.alpha_damping**k
-            walk = (2.0 * alpha) * draws[1] - alpha  # eq. 15: λ α, λ ~ U[-1, 1]
-            new_u = u + np.where(attracted[:, None], beta[:, None] * step, walk)
+            walk = (2.0 * alpha) * draw - alpha
+            new_u = np.where(attracted[:, None], toward, walk)
+            new_u += u
             np.minimum(new_u, 1.0, out=new_u)
             np.maximum(new_u, -1.0, out=new_u)
             count = int(np.count_nonzero(redraw))
@@ -215,7 +245,8 @@ class FireflyOptimizer:
             new_cost, new_viol = objective(new_u * bound)
             evaluations += n
             # The elite keeps its place unless its own trial move is better (elitism).
-            if not _better(new_cost[elite], new_viol[elite], cost[elite], viol[elite]):
+            trial = float(new_cost[elite]), float(new_viol[elite])
+            if not _better(*trial, float(cost[elite]), float(viol[elite])):
                 new_u[elite], new_cost[elite], new_viol[elite] = u[elite], cost[elite], viol[elite]
             u, cost, viol = new_u, new_cost, new_viol
             order = deb_order(cost, viol)

@@ -154,8 +154,10 @@ def test_moving_threat_is_met_where_it_will_be():
 
 
 def reference_cost(p: HorizonProblem, offsets: np.ndarray) -> tuple[float, float]:
-    """Eq. 9-13 with plain loops, static threats, same-index separation."""
+    """Eq. 9-13 with plain loops, same-index separation; threats at T_j + v_j t while the UAV
+    flies at the common speed from t = 0; fixed tracks' points at the same indices."""
     pts = p.frame.decode(offsets)
+    fixed = [np.column_stack([f.x, f.y]) for f in p.fixed]
     n_uavs, q = pts.shape[0], pts.shape[1]
     yaw = length = threat = sep = 0.0
     viol = 0.0
@@ -170,17 +172,23 @@ def reference_cost(p: HorizonProblem, offsets: np.ndarray) -> tuple[float, float
         yaw += sum(turns)
         first = abs((heads[0] - p.heading_rad[v] + math.pi) % (2 * math.pi) - math.pi)
         viol += sum(max(0.0, t - p.limits.max_yaw_rad) for t in [*turns, first])
+        flown = 0.0
         for i in range(q - 1):
             a, b = pts[v, i], pts[v, i + 1]
             s = math.dist(a, b)
             length += s
             viol += max(0.0, p.limits.min_segment_km - s)
+            t_a, t_b = flown / p.speed_kmps, (flown + s) / p.speed_kmps
+            flown += s
             for j, t in enumerate(p.threat_pos):
                 if not p.threat_mask[v, j]:
                     continue
-                ab, at = b - a, t - a
-                u = min(max(float(at @ ab) / float(ab @ ab), 0.0), 1.0)
-                d = math.dist(a + u * ab, t)
+                # Relative to the moving threat the UAV flies from a_rel to b_rel.
+                a_rel = a - (t + p.threat_vel[j] * t_a)
+                b_rel = b - (t + p.threat_vel[j] * t_b)
+                ab = b_rel - a_rel
+                u = min(max(-float(a_rel @ ab) / float(ab @ ab), 0.0), 1.0)
+                d = float(np.hypot(*(a_rel + u * ab)))
                 threat += 3.0 / d
                 viol += max(0.0, 3.0 - d)
         for i in range(1, q - 1):
@@ -193,11 +201,18 @@ def reference_cost(p: HorizonProblem, offsets: np.ndarray) -> tuple[float, float
                 sep += sum(p.limits.min_separation_km / x for x in d)
                 if u > v:
                     viol += max(0.0, p.limits.min_separation_km - min(d))
+        for track in fixed:
+            d = [math.dist(pts[v, i], track[i]) for i in range(1, q - 1)]
+            sep += 2 * sum(p.limits.min_separation_km / x for x in d)  # (v, f) and (f, v)
+            viol += max(0.0, p.limits.min_separation_km - min(d))
     return 0.2 * yaw + 0.2 * length + 0.3 * threat + 0.3 * sep, viol
 
 
+@pytest.mark.parametrize("moving", [False, True], ids=["static", "moving+fixed"])
 @pytest.mark.parametrize("precision", ["float64", "float32"])
-def test_vectorised_cost_equals_plain_loop_reference(precision):
+def test_vectorised_cost_equals_plain_loop_reference(precision, moving):
+    from planner_service.planning.cost import FixedTrack
+
     origins = [[-9.8, -9.8], [9.8, -9.8], [9.8, 9.8], [-9.8, 9.8]]
     targets = [[4.0, 4.0], [-4.0, 4.0], [-4.0, -4.0], [4.0, -4.0]]
     threats = targets
@@ -211,6 +226,8 @@ def test_vectorised_cost_equals_plain_loop_reference(precision):
         separation="same_index",
         precision=precision,
         threat_lookahead_s=1e6,  # every threat in reach: the reference has no broad phase
+        threat_vel=[[0.1, 0.0], [0.0, -0.15], [-0.05, 0.05], [0.0, 0.0]] if moving else None,
+        fixed=(FixedTrack(np.linspace(-5, 5, 7), np.linspace(0, 3, 7)),) if moving else (),
     )
     rng = np.random.default_rng(11)
     offsets = rng.uniform(-10, 10, size=(25, 4, 4))
