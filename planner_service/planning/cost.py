@@ -97,6 +97,16 @@ class HorizonProblem:
         return self._consts_by_size[n]
 
     @cached_property
+    def _scratch_by_size(self) -> dict[int, _Scratch]:
+        return {}
+
+    def scratch(self, n: int) -> _Scratch:
+        """The hot path's buffers for a population of n (built once per n, then reused)."""
+        if n not in self._scratch_by_size:
+            self._scratch_by_size[n] = _Scratch.build(self, self.consts(n), n)
+        return self._scratch_by_size[n]
+
+    @cached_property
     def pairs(self) -> tuple[np.ndarray, np.ndarray]:
         """Unordered pairs (a, b) of aircraft to separate; a is always a planned UAV.
 
@@ -222,7 +232,8 @@ def evaluate(problem: HorizonProblem, offsets: FloatArray) -> Evaluation:
 
     The same sums as ``cost_terms``, but every term writes into one of two buffers, reduced
     once each: the optimiser needs only the totals, and at these sizes every numpy call saved
-    is time saved.
+    is time saved. Not re-entrant for one problem: calls share the problem's scratch buffers
+    (a problem belongs to one planning cycle on one thread).
     """
     return _Paths(problem, offsets).evaluation()
 
@@ -286,14 +297,13 @@ class _Paths:
         self.p = problem
         n = offsets.shape[0]
         self.c = c = problem.consts(n)
+        self.s = s = problem.scratch(n)
         y = np.ascontiguousarray(np.asarray(offsets).transpose(2, 1, 0), dtype=c.dtype)
-        self.pts = pts = problem.frame.decode_columns(y, c.basis)  # (2, Q, N, n)
+        self.pts = pts = problem.frame.decode_columns(y, c.basis, out=s.pts)  # (2, Q, N, n)
         self.px, self.py = pts[0], pts[1]
         # Segment vectors, preceded by the current heading as a unit vector so that one pass
         # of atan2 gives the turn at O and at every waypoint.
-        q, n_uavs, n = pts.shape[1:]
-        self.legs = legs = np.empty((2, q, n_uavs, n), dtype=c.dtype)
-        legs[:, 0] = c.heading
+        self.legs = legs = s.legs
         np.subtract(pts[:, 1:], pts[:, :-1], out=legs[:, 1:])
         self.seg = legs[:, 1:]  # (2, S, N, n), S = m + 1
         self.sx, self.sy = self.seg[0], self.seg[1]
@@ -455,49 +465,37 @@ class _Paths:
     def evaluation(self) -> Evaluation:
         """Weighted cost terms into the rows of one buffer, signed excesses (positive =
         violated) into another, then one clamp and one reduction each."""
-        p, lim, c = self.p, self.p.limits, self.c
-        rows = c.rows
-        n = self.px.shape[-1]
-        cost = np.empty((rows.cost, n), dtype=c.dtype)
-        over = np.empty((rows.violation, n), dtype=c.dtype)
+        p, lim, c, s = self.p, self.p.limits, self.c, self.s
         w_yaw, w_len, _, w_sep = p.weights  # w_T is folded into c.weighted_radius
-
-        def into(buf: FloatArray, span: slice, like: FloatArray) -> FloatArray:
-            return buf[span].reshape(like.shape)
-
         turns = self.turns()
         yaw = turns[1:]
-        np.multiply(yaw, w_yaw, out=into(cost, rows.yaw, yaw))
-        judged = turns if p.constrain_initial_turn else yaw
-        np.subtract(judged, lim.max_yaw_rad, out=into(over, rows.yaw_excess, judged))
+        np.multiply(yaw, w_yaw, out=s.cost_yaw)
+        np.subtract(turns if p.constrain_initial_turn else yaw, lim.max_yaw_rad, out=s.over_yaw)
         length = self.length if c.all_active else self.length * c.seg_active
-        np.multiply(length, w_len, out=into(cost, rows.length, length))
-        short = into(over, rows.segment_excess, length)
-        np.subtract(lim.min_segment_km, length, out=short)
+        np.multiply(length, w_len, out=s.cost_length)
+        np.subtract(lim.min_segment_km, length, out=s.over_segment)
         if not c.all_active:
-            short *= c.segment_checked
+            np.multiply(s.over_segment, c.segment_checked, out=s.over_segment)
         if c.has_threats:
             d = self.threat_distance()
-            np.divide(c.weighted_radius, np.maximum(d, TINY), out=into(cost, rows.threat, d))
-            np.subtract(c.threat_radius, d, out=into(over, rows.threat_excess, d))
+            np.subtract(c.threat_radius, d, out=s.over_threat)
+            np.maximum(d, TINY, out=d)
+            np.divide(c.weighted_radius, d, out=s.cost_threat)
         if p.pairs[0].size:
             sep = self.separation_distance()
-            np.subtract(lim.min_separation_km, sep, out=into(over, rows.separation_excess, sep))
+            np.subtract(lim.min_separation_km, sep, out=s.over_separation)
         if p.index_pairs[0].size:
             dx, dy = self._same_index_deltas()
             d2 = dx * dx
             d2 += dy * dy
             np.maximum(d2, TINY, out=d2)
             inv = np.sqrt(d2, out=d2)
-            np.divide(
-                2.0 * lim.min_separation_km * w_sep, inv, out=into(cost, rows.separation, inv)
-            )
-        inner = self.pts[:, 1:-1]
-        out = into(over, rows.boundary_excess, inner)
-        np.abs(inner, out=out)
-        out -= lim.area_half_width_km
+            np.divide(2.0 * lim.min_separation_km * w_sep, inv, out=s.cost_separation)
+        np.abs(self.pts[:, 1:-1], out=s.over_boundary)
+        np.subtract(s.over_boundary, lim.area_half_width_km, out=s.over_boundary)
         if not c.all_active:
-            out *= c.active
+            np.multiply(s.over_boundary, c.active, out=s.over_boundary)
+        cost, over = s.cost, s.over
         np.maximum(over, 0.0, out=over)
         # Column sums as products with a row of ones: BLAS does them 3x faster than add.reduce.
         return Evaluation(c.ones_cost @ cost, c.ones_violation @ over)
@@ -586,15 +584,18 @@ class _Consts:
         def full(x: np.ndarray) -> FloatArray:
             """(...,) -> (..., n), contiguous, in the working precision."""
             x = np.asarray(x)
-            return np.ascontiguousarray(np.broadcast_to(x[..., None], (*x.shape, n)), dtype=dt)
+            out = np.empty((*x.shape, n), dtype=dt)
+            out[...] = x[..., None]
+            return out
 
         def per_threat(x: np.ndarray) -> FloatArray:
-            """(N, K') -> (K', S, N, n)."""
-            return full(np.broadcast_to(x.T[:, None, :], (x.shape[1], f.m + 1, x.shape[0])))
+            """(..., N, K') -> (..., K', S, N, n)."""
+            return full(np.repeat(np.swapaxes(x, -1, -2)[..., None, :], f.m + 1, axis=-2))
 
         sx, sy = f.stations
         rows = _Rows.build(p)
         incidence, fixed_part = _pair_parts(p.index_pairs, f.n_uavs, fx[:, 1:-1], fy[:, 1:-1])
+        radius = per_threat(tl.radius) * full(seg_active)  # 0 on unused segments
         return cls(
             dtype=dt,
             all_active=bool(f.active.all()),
@@ -609,10 +610,10 @@ class _Consts:
             heading=full(np.stack([np.cos(p.heading_rad), np.sin(p.heading_rad)])),
             has_threats=bool(tl.mask.any()),
             moving_threats=bool(np.any(tl.vx) or np.any(tl.vy)),
-            threat_pos=np.stack([per_threat(tl.x), per_threat(tl.y)]),
-            threat_drift=np.stack([per_threat(tl.vx), per_threat(tl.vy)]) / p.speed_kmps,
-            threat_radius=per_threat(tl.radius) * full(seg_active)[None],
-            weighted_radius=per_threat(tl.radius) * full(seg_active)[None] * p.weights[2],
+            threat_pos=per_threat(np.stack([tl.x, tl.y])),
+            threat_drift=per_threat(np.stack([tl.vx, tl.vy]) / p.speed_kmps),
+            threat_radius=radius,
+            weighted_radius=radius * p.weights[2],
             rows=rows,
             cumulative=np.tril(np.ones((f.m + 1, f.m + 1), dtype=dt)),
             flown_before=np.tril(np.ones((f.m + 1, f.m + 1), dtype=dt), k=-1),
@@ -622,6 +623,56 @@ class _Consts:
             fixed_lines=full(np.stack(_fixed_segments(fx, fy, p.speed_kmps)).transpose(0, 2, 1)),
             pair_incidence=incidence.astype(dt),
             fixed_pair_part=full(fixed_part),
+        )
+
+
+@dataclass(frozen=True)
+class _Scratch:
+    """Buffers that one evaluation of n candidates fills and the next reuses (allocating them
+    anew costs more than filling them at these sizes): the decoded points, the legs, and the
+    two buffers of ``_Paths.evaluation`` with a view per term, shaped like the term."""
+
+    pts: FloatArray  # (2, Q, N, n): rows O and T written once, here
+    legs: FloatArray  # (2, Q, N, n): row 0, the current heading, written once, here
+    cost: FloatArray  # (rows.cost, n)
+    over: FloatArray  # (rows.violation, n)
+    cost_yaw: FloatArray  # (m, N, n)
+    cost_length: FloatArray  # (S, N, n)
+    cost_threat: FloatArray  # (K', S, N, n)
+    cost_separation: FloatArray  # (m, index pairs, n)
+    over_yaw: FloatArray  # (S or m, N, n)
+    over_segment: FloatArray  # (S, N, n)
+    over_threat: FloatArray  # (K', S, N, n)
+    over_separation: FloatArray  # (pairs, n)
+    over_boundary: FloatArray  # (2, m, N, n)
+
+    @classmethod
+    def build(cls, p: HorizonProblem, c: _Consts, n: int) -> _Scratch:
+        f, rows = p.frame, c.rows
+        n_uavs, m = f.n_uavs, f.m
+        pts = np.empty((2, m + 2, n_uavs, n), dtype=c.dtype)
+        pts[:, 0] = f.origin.T[:, :, None]
+        pts[:, -1] = f.target.T[:, :, None]
+        legs = np.empty_like(pts)
+        legs[:, 0] = c.heading
+        cost = np.empty((rows.cost, n), dtype=c.dtype)
+        over = np.empty((rows.violation, n), dtype=c.dtype)
+        threats = (c.threat_radius.shape[0] if c.has_threats else 0, m + 1, n_uavs, n)
+        judged = m + 1 if p.constrain_initial_turn else m
+        return cls(
+            pts=pts,
+            legs=legs,
+            cost=cost,
+            over=over,
+            cost_yaw=cost[rows.yaw].reshape(m, n_uavs, n),
+            cost_length=cost[rows.length].reshape(m + 1, n_uavs, n),
+            cost_threat=cost[rows.threat].reshape(threats),
+            cost_separation=cost[rows.separation].reshape(m, p.index_pairs[0].size, n),
+            over_yaw=over[rows.yaw_excess].reshape(judged, n_uavs, n),
+            over_segment=over[rows.segment_excess].reshape(m + 1, n_uavs, n),
+            over_threat=over[rows.threat_excess].reshape(threats),
+            over_separation=over[rows.separation_excess].reshape(p.pairs[0].size, n),
+            over_boundary=over[rows.boundary_excess].reshape(2, m, n_uavs, n),
         )
 
 

@@ -92,13 +92,17 @@ class EqualStepFrame:
         return points.reshape(*lead, self.n_uavs, self.m + 2, 2)
 
     def decode_columns(
-        self, y: FloatArray, basis: tuple[FloatArray, FloatArray, FloatArray] | None = None
+        self,
+        y: FloatArray,
+        basis: tuple[FloatArray, FloatArray, FloatArray] | None = None,
+        out: FloatArray | None = None,
     ) -> FloatArray:
         """Hot-path decode: offsets (m, N, n) -> path points (2, m + 2, N, n), x then y.
 
         The population is the last, contiguous axis so that every later operation runs over
         whole rows of candidates. ``basis`` may pass (stations, unit normals (-sin θ, cos θ),
-        active) already broadcast to (2, m, N, n) / (m, N, n) in y's precision.
+        active) already broadcast to (2, m, N, n) / (m, N, n) in y's precision. ``out`` may
+        pass the result's buffer with rows O and T already written; only P_1..P_m are.
         """
         if basis is None:
             sx, sy = self.stations
@@ -109,13 +113,13 @@ class EqualStepFrame:
             stations, normal, active = basis
         if not self.all_active:
             y = y * active
-        q, n = self.m + 2, y.shape[-1]
-        pts = np.empty((2, q, self.n_uavs, n), dtype=y.dtype)
-        pts[:, 0] = self.origin.T[:, :, None]
-        pts[:, -1] = self.target.T[:, :, None]
-        np.multiply(y, normal, out=pts[:, 1:-1])
-        pts[:, 1:-1] += stations
-        return pts
+        if out is None:
+            out = np.empty((2, self.m + 2, self.n_uavs, y.shape[-1]), dtype=y.dtype)
+            out[:, 0] = self.origin.T[:, :, None]
+            out[:, -1] = self.target.T[:, :, None]
+        np.multiply(y, normal, out=out[:, 1:-1])
+        out[:, 1:-1] += stations
+        return out
 
     def encode(self, waypoints: FloatArray) -> FloatArray:
         """Waypoints (..., N, m, 2), local frame -> lateral offsets y'_k (..., N, m): eq. 20."""

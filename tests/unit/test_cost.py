@@ -153,6 +153,19 @@ def test_moving_threat_is_met_where_it_will_be():
     assert breakdown(p_moving, np.zeros((1, 4))).min_threat_distance_km < 0.1
 
 
+def test_unused_waypoints_add_no_cost():
+    # 1.2 km to go: with S_min = 0.5 km the UAV uses one waypoint of four (decision 8), and
+    # its plan must cost exactly what the same path costs posed with m = 1.
+    near_target = dict(origins=[[0, 0]], targets=[[1.2, 0]], threats=[[0.6, 3.5]])
+    four, one = problem(**near_target), problem(**near_target, m=1)
+    assert four.frame.waypoints_used[0] == 1
+    offsets = np.array([[0.3, 0.0, 0.0, 0.0]])
+    b4, b1 = breakdown(four, offsets), breakdown(one, offsets[:, :1])
+    assert b4.threat_cost == pytest.approx(b1.threat_cost, rel=1e-12) and b1.threat_cost > 0
+    assert b4.cost == pytest.approx(b1.cost, rel=1e-12)
+    assert b4.violation == b1.violation
+
+
 def reference_cost(p: HorizonProblem, offsets: np.ndarray) -> tuple[float, float]:
     """Eq. 9-13 with plain loops, same-index separation; threats at T_j + v_j t while the UAV
     flies at the common speed from t = 0; fixed tracks' points at the same indices."""
