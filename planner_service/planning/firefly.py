@@ -137,12 +137,12 @@ def crowded_subgroups(sq_dist: FloatArray, d_near: float, fraction: float) -> np
     limit = n * fraction
     # Every firefly is within d_near of itself: count the others only. A crowded firefly alone
     # has more than n·C near pairs, so few near pairs in all settles it without the row sums.
-    if np.count_nonzero(near) - np.count_nonzero(near.diagonal()) <= limit:
+    itself = near.diagonal()
+    if np.count_nonzero(near) - np.count_nonzero(itself) <= limit:
         return np.zeros(n, dtype=bool)
     # Counting by products with float32 0/1 (exact up to 2^24) is 2-3x faster than reductions.
     adjacent = near.astype(np.float32)
-    np.fill_diagonal(adjacent, 0.0)
-    crowded = adjacent @ np.ones(n, dtype=np.float32) > limit
+    crowded = adjacent @ np.ones(n, dtype=np.float32) - itself > limit
     if not crowded.any():
         return crowded
     return crowded | (crowded.astype(np.float32) @ adjacent > 0.0)
@@ -228,14 +228,16 @@ class FireflyOptimizer:
             # One draw per coordinate serves both moves, since a firefly makes only one of
             # them: S^k of eq. 18 where it is attracted, λ = 2 draw - 1 of eq. 15 where not.
             draw = rng.random((n, d))
-            toward = u.take(j, axis=0) - u
+            new_u = u.take(j, axis=0)
+            new_u -= u
             if s.variant == "ifa":
-                toward *= draw
-            toward *= beta[:, None]
-            alpha = s.alpha * s.alpha_damping**k
-            walk = (2.0 * alpha) * draw - alpha
-            new_u = np.where(attracted[:, None], toward, walk)
+                new_u *= draw
+            new_u *= beta[:, None]
             new_u += u
+            # The few with no brighter firefly in sight walk instead (eq. 15).
+            alone = np.flatnonzero(~attracted)
+            alpha = s.alpha * s.alpha_damping**k
+            new_u[alone] = u[alone] + ((2.0 * alpha) * draw[alone] - alpha)
             np.minimum(new_u, 1.0, out=new_u)
             np.maximum(new_u, -1.0, out=new_u)
             count = int(np.count_nonzero(redraw))
