@@ -615,12 +615,16 @@ class _Consts:
             threat_radius=radius,
             weighted_radius=radius * p.weights[2],
             rows=rows,
-            cumulative=np.tril(np.ones((f.m + 1, f.m + 1), dtype=dt)),
-            flown_before=np.tril(np.ones((f.m + 1, f.m + 1), dtype=dt), k=-1),
+            cumulative=np.tri(f.m + 1, dtype=dt),
+            flown_before=np.tri(f.m + 1, k=-1, dtype=dt),
             ones_cost=np.ones(rows.cost, dtype=dt),
             ones_violation=np.ones(rows.violation, dtype=dt),
             lookahead_segments=_segments_in_lookahead(p, f.m + 1),
-            fixed_lines=full(np.stack(_fixed_segments(fx, fy, p.speed_kmps)).transpose(0, 2, 1)),
+            fixed_lines=(
+                full(np.stack(_fixed_segments(fx, fy, p.speed_kmps)).transpose(0, 2, 1))
+                if p.fixed
+                else np.zeros((6, f.m + 1, 0, n), dtype=dt)
+            ),
             pair_incidence=incidence.astype(dt),
             fixed_pair_part=full(fixed_part),
         )

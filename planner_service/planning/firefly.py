@@ -221,7 +221,7 @@ class FireflyOptimizer:
                 score *= np.float32(s.gamma)
             np.subtract(log_light, score, out=score)  # row i: ln I_j - γ r_ij over j
             score.put(diagonal, -np.inf)  # nobody follows itself
-            j = np.argmax(score, axis=1)
+            j = score.argmax(axis=1)
             followed = row_start + j
             attracted = score.take(followed) > log_light
             beta = s.beta0 * np.exp(-s.gamma * sq.take(followed).astype(float))  # eq. 17
@@ -235,7 +235,7 @@ class FireflyOptimizer:
             new_u *= beta[:, None]
             new_u += u
             # The few with no brighter firefly in sight walk instead (eq. 15).
-            alone = np.flatnonzero(~attracted)
+            alone = (~attracted).nonzero()[0]
             alpha = s.alpha * s.alpha_damping**k
             new_u[alone] = u[alone] + ((2.0 * alpha) * draw[alone] - alpha)
             np.minimum(new_u, 1.0, out=new_u)
