@@ -202,6 +202,7 @@ class FireflyOptimizer:
         # ln I_i0 = ln(1 - rank_i / n), in float32 like the distances it is compared with.
         log_light_by_rank = np.log1p(-np.arange(n) / n).astype(np.float32)
         log_light = np.empty(n, dtype=np.float32)
+        neg_gamma = np.float32(-s.gamma)
         for k in range(s.iterations):
             log_light[order] = log_light_by_rank
             elite = int(order[0])
@@ -224,7 +225,9 @@ class FireflyOptimizer:
             j = score.argmax(axis=1)
             followed = row_start + j
             attracted = score.take(followed) > log_light
-            beta = s.beta0 * np.exp(-s.gamma * sq.take(followed).astype(float))  # eq. 17
+            beta = np.exp(sq.take(followed) * neg_gamma)  # eq. 17
+            if s.beta0 != 1.0:
+                beta *= np.float32(s.beta0)
             # One draw per coordinate serves both moves, since a firefly makes only one of
             # them: S^k of eq. 18 where it is attracted, λ = 2 draw - 1 of eq. 15 where not.
             draw = rng.random((n, d))
@@ -247,14 +250,14 @@ class FireflyOptimizer:
             new_cost, new_viol = objective(new_u * bound)
             evaluations += n
             # The elite keeps its place unless its own trial move is better (elitism).
-            trial = float(new_cost[elite]), float(new_viol[elite])
-            if not _better(*trial, float(cost[elite]), float(viol[elite])):
+            trial = new_cost.item(elite), new_viol.item(elite)
+            if not _better(*trial, cost.item(elite), viol.item(elite)):
                 new_u[elite], new_cost[elite], new_viol[elite] = u[elite], cost[elite], viol[elite]
             u, cost, viol = new_u, new_cost, new_viol
             order = deb_order(cost, viol)
             i = int(order[0])
-            if _better(float(cost[i]), float(viol[i]), best_cost, best_viol):
-                best_u, best_cost, best_viol = u[i].copy(), float(cost[i]), float(viol[i])
+            if _better(cost.item(i), viol.item(i), best_cost, best_viol):
+                best_u, best_cost, best_viol = u[i].copy(), cost.item(i), viol.item(i)
             hist_c.append(best_cost)
             hist_v.append(best_viol)
         return OptimResult(
