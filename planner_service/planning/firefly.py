@@ -19,7 +19,8 @@ Per iteration k:
     else FA:  x_i += β_j*i (x_j* - x_i)                          (eq. 16)
          IFA: x_i += β_j*i S^k ⊙ (x_j* - x_i),  S^k ~ U[0, 1]^D  (eq. 18)
     β_ji = β0 · exp(-γ r_ij²)                                    (eq. 17)
-with α_k = α · damping^k. Positions are clipped to the bounds.
+with α_k = α · damping^k. Positions are clipped to the bounds. A firefly makes one of the two
+moves, so one uniform draw per coordinate serves as S^k or as λ = 2 draw - 1.
 
 Improved FA, subgroup re-initialisation (4.2.1): on the positions the last move produced,
 firefly i counts the others within d_near; if that count exceeds n·C, i and those neighbours

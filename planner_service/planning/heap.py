@@ -1,12 +1,13 @@
 """Keep freed memory in the process heap across cost evaluations (glibc only).
 
-One cost evaluation allocates and frees about half a megabyte of numpy temporaries, 101 times a
-cycle. With glibc's defaults, free() hands the top of the heap back to the kernel as soon as more
-than M_TRIM_THRESHOLD (128 KiB) is free, and the next evaluation faults every page back in: about
-45 page faults per evaluation, a quarter of a 4 v 4 cycle on this project's VM (35 ms -> 27 ms
-with the thresholds raised; ``python -m bench.planner``). Raising M_TRIM_THRESHOLD also freezes
-M_MMAP_THRESHOLD at 128 KiB, so that one is raised too: large swarms' arrays would otherwise be
-fresh mmaps, faulted in on every evaluation.
+Every cost evaluation allocates and frees numpy temporaries, 101 times a cycle. With glibc's
+defaults, free() hands the top of the heap back to the kernel as soon as more than
+M_TRIM_THRESHOLD (128 KiB) is free, and blocks above M_MMAP_THRESHOLD are fresh mmaps, so the
+next evaluation faults every page back in. Measured (``tests/unit/test_heap.py`` counts the
+faults): one 16 v 16 cycle took 79,000 page faults and 215 ms, with the thresholds raised none
+and 134 ms; 32 v 32 491 -> 311 ms; 4 v 4 little since its temporaries are small (and a quarter
+of the cycle before the cost evaluation wrote into per-problem scratch buffers). Raising
+M_TRIM_THRESHOLD also freezes M_MMAP_THRESHOLD at 128 KiB, so that one is raised too.
 
 The cost is that the process keeps up to ``RETAINED_BYTES`` of freed memory mapped.
 """
