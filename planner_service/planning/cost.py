@@ -320,7 +320,7 @@ class _Paths:
         heading = np.arctan2(self.legs[1], self.legs[0])
         turn = heading[1:] - heading[:-1]
         np.abs(turn, out=turn)
-        np.minimum(turn, TWO_PI - turn, out=turn)
+        np.minimum(turn, np.subtract(self.c.k.two_pi, turn), out=turn)
         if not self.c.all_active:
             turn[1:] *= self.c.active
         return turn
@@ -342,7 +342,7 @@ class _Paths:
     # -- eq. 4, 12 (with moving threats, decision 7) -----------------------------------------
     def segment_times(self) -> tuple[FloatArray, FloatArray]:
         """Start and end time of every segment flown at the common speed from t = 0."""
-        dur = self.length * (1.0 / self.p.speed_kmps)
+        dur = self.length * self.c.k.inv_speed
         # A running sum over the few segments as one small product: numpy's cumsum over a
         # leading axis is several times slower at this size.
         end = (self.c.cumulative @ dur.reshape(dur.shape[0], -1)).reshape(dur.shape)
@@ -372,16 +372,16 @@ class _Paths:
             sq = np.square(seg)
             dd = sq[0]
             dd += sq[1]
-            np.maximum(dd, TINY, out=dd)
+            np.maximum(dd, c.k.tiny, out=dd)
         else:
             rel = start - c.threat_pos
-            dd = np.maximum(self.length_sq, TINY)
+            dd = np.maximum(self.length_sq, c.k.tiny)
         prod = rel * seg
         u = prod[0]
         u += prod[1]
         u /= dd
-        np.minimum(u, 0.0, out=u)  # minus the foot parameter, clamped to [-1, 0]
-        np.maximum(u, -1.0, out=u)
+        np.minimum(u, c.k.zero, out=u)  # minus the foot parameter, clamped to [-1, 0]
+        np.maximum(u, c.k.minus_one, out=u)
         prod = np.multiply(u, seg, out=prod)
         rel -= prod
         np.square(rel, out=rel)
@@ -400,8 +400,8 @@ class _Paths:
         """
         k, (a, b) = self.c.lookahead_segments, self.p.pairs
         t0, t1 = self.segment_times()
-        t0, t1 = t0[:k], np.minimum(t1[:k], self.p.lookahead_s)
-        inv = self.p.speed_kmps / np.maximum(self.length[:k], TINY)
+        t0, t1 = t0[:k], np.minimum(t1[:k], self.c.k.lookahead)
+        inv = np.divide(self.c.k.speed, np.maximum(self.length[:k], self.c.k.tiny))
         wx, wy = self.sx[:k] * inv, self.sy[:k] * inv
         lines = np.stack([self.px[:k] - wx * t0, self.py[:k] - wy * t0, wx, wy, t0, t1])
         if self.p.fixed:
@@ -422,16 +422,17 @@ class _Paths:
             return np.sqrt((dx * dx + dy * dy).min(axis=0))
         # Closed-form CPA inside every common window (BlueSky's state-based detector):
         # t_cpa = -(r · v) / |v|², clamped to the window.
+        k = self.c.k
         rx, ry, dvx, dvy, span = self._pair_windows()
         vv = dvx * dvx
         vv += dvy * dvy
-        np.maximum(vv, TINY, out=vv)
+        np.maximum(vv, k.tiny, out=vv)
         t_cpa = rx * dvx
         t_cpa += ry * dvy
         t_cpa /= vv  # minus the time of closest approach from the window's start
-        apart = span < 0.0  # the two segments are never flown at the same time
-        np.maximum(span, 0.0, out=span)
-        np.minimum(t_cpa, 0.0, out=t_cpa)
+        apart = span < k.zero  # the two segments are never flown at the same time
+        np.maximum(span, k.zero, out=span)
+        np.minimum(t_cpa, k.zero, out=t_cpa)
         np.maximum(t_cpa, -span, out=t_cpa)
         rx -= dvx * t_cpa
         ry -= dvy * t_cpa
@@ -465,38 +466,37 @@ class _Paths:
     def evaluation(self) -> Evaluation:
         """Weighted cost terms into the rows of one buffer, signed excesses (positive =
         violated) into another, then one clamp and one reduction each."""
-        p, lim, c, s = self.p, self.p.limits, self.c, self.s
-        w_yaw, w_len, _, w_sep = p.weights  # w_T is folded into c.weighted_radius
+        p, c, s, k = self.p, self.c, self.s, self.c.k
         turns = self.turns()
         yaw = turns[1:]
-        np.multiply(yaw, w_yaw, out=s.cost_yaw)
-        np.subtract(turns if p.constrain_initial_turn else yaw, lim.max_yaw_rad, out=s.over_yaw)
+        np.multiply(yaw, k.w_yaw, out=s.cost_yaw)
+        np.subtract(turns if p.constrain_initial_turn else yaw, k.max_yaw, out=s.over_yaw)
         length = self.length if c.all_active else self.length * c.seg_active
-        np.multiply(length, w_len, out=s.cost_length)
-        np.subtract(lim.min_segment_km, length, out=s.over_segment)
+        np.multiply(length, k.w_len, out=s.cost_length)
+        np.subtract(k.min_segment, length, out=s.over_segment)
         if not c.all_active:
             np.multiply(s.over_segment, c.segment_checked, out=s.over_segment)
         if c.has_threats:
             d = self.threat_distance()
             np.subtract(c.threat_radius, d, out=s.over_threat)
-            np.maximum(d, TINY, out=d)
+            np.maximum(d, k.tiny, out=d)
             np.divide(c.weighted_radius, d, out=s.cost_threat)
         if p.pairs[0].size:
             sep = self.separation_distance()
-            np.subtract(lim.min_separation_km, sep, out=s.over_separation)
+            np.subtract(k.min_separation, sep, out=s.over_separation)
         if p.index_pairs[0].size:
             dx, dy = self._same_index_deltas()
             d2 = dx * dx
             d2 += dy * dy
-            np.maximum(d2, TINY, out=d2)
+            np.maximum(d2, k.tiny, out=d2)
             inv = np.sqrt(d2, out=d2)
-            np.divide(2.0 * lim.min_separation_km * w_sep, inv, out=s.cost_separation)
+            np.divide(k.separation_weight, inv, out=s.cost_separation)
         np.abs(self.pts[:, 1:-1], out=s.over_boundary)
-        np.subtract(s.over_boundary, lim.area_half_width_km, out=s.over_boundary)
+        np.subtract(s.over_boundary, k.half_width, out=s.over_boundary)
         if not c.all_active:
             np.multiply(s.over_boundary, c.active, out=s.over_boundary)
         cost, over = s.cost, s.over
-        np.maximum(over, 0.0, out=over)
+        np.maximum(over, k.zero, out=over)
         # Column sums as products with a row of ones: BLAS does them 3x faster than add.reduce.
         return Evaluation(c.ones_cost @ cost, c.ones_violation @ over)
 
@@ -562,6 +562,7 @@ class _Consts:
     threat_radius: FloatArray  # r_j, zero on padding and unused segments
     weighted_radius: FloatArray  # w_T r_j
     rows: _Rows
+    k: _Scalars
     cumulative: FloatArray  # (S, S) lower-triangular ones: running sum over segments
     flown_before: FloatArray  # (S, S) strictly lower-triangular ones
     ones_cost: FloatArray  # (rows.cost,)
@@ -615,6 +616,7 @@ class _Consts:
             threat_radius=radius,
             weighted_radius=radius * p.weights[2],
             rows=rows,
+            k=_Scalars.build(p, dt),
             cumulative=np.tri(f.m + 1, dtype=dt),
             flown_before=np.tri(f.m + 1, k=-1, dtype=dt),
             ones_cost=np.ones(rows.cost, dtype=dt),
@@ -627,6 +629,51 @@ class _Consts:
             ),
             pair_incidence=incidence.astype(dt),
             fixed_pair_part=full(fixed_part),
+        )
+
+
+@dataclass(frozen=True)
+class _Scalars:
+    """The hot path's scalar operands as 0-d arrays of the working precision: numpy converts a
+    Python float on every call, about 0.25 µs, as long as a whole small operation."""
+
+    zero: FloatArray
+    minus_one: FloatArray
+    tiny: FloatArray
+    two_pi: FloatArray
+    inv_speed: FloatArray  # 1 / V
+    speed: FloatArray
+    lookahead: FloatArray  # s
+    max_yaw: FloatArray
+    min_segment: FloatArray
+    min_separation: FloatArray
+    half_width: FloatArray
+    w_yaw: FloatArray
+    w_len: FloatArray
+    separation_weight: FloatArray  # 2 d_min w_d: eq. 13 over ordered pairs, from unordered ones
+
+    @classmethod
+    def build(cls, p: HorizonProblem, dtype: np.dtype) -> _Scalars:
+        lim = p.limits
+
+        def k(x: float) -> FloatArray:
+            return np.array(x, dtype=dtype)
+
+        return cls(
+            zero=k(0.0),
+            minus_one=k(-1.0),
+            tiny=k(TINY),
+            two_pi=k(TWO_PI),
+            inv_speed=k(1.0 / p.speed_kmps),
+            speed=k(p.speed_kmps),
+            lookahead=k(p.lookahead_s),
+            max_yaw=k(lim.max_yaw_rad),
+            min_segment=k(lim.min_segment_km),
+            min_separation=k(lim.min_separation_km),
+            half_width=k(lim.area_half_width_km),
+            w_yaw=k(p.weights[0]),
+            w_len=k(p.weights[1]),
+            separation_weight=k(2.0 * lim.min_separation_km * p.weights[3]),
         )
 
 
