@@ -12,6 +12,9 @@ stderr. Stages:
      problem, warm start from the straight plan, optimise, decode, breakdown);
    - ``minimize``: ``FireflyOptimizer.minimize`` alone on the already-built problem, no warm
      start, rng = default_rng(seed). This is what the peers are compared with.
+   ``split``: where the improved FA's cycle goes: ``evaluate`` of one population and of one
+   candidate alone, the optimiser alone on a trivial objective, and the rest (what the two
+   cost together and neither alone).
 2. ``peers``: NiaPy FA, scipy DE (scalar and vectorised) and pymoo PSO on the same objective
    and box, at exactly the evaluation count that our improved FA reports, same seeds, timed in
    the same process. Scalarisation and budget rules: ``bench/peers.py``.
@@ -228,6 +231,47 @@ def own_stage(
             "minimize": summarise_runs(mins, "FireflyOptimizer.minimize on the built problem"),
         }
     return out
+
+
+def split_stage(sub: Subproblem, params: PlannerParams, minimize_median_ms: float) -> Json:
+    """Where a cycle's time goes: the cost evaluations alone, the optimiser alone (on a
+    trivial objective, so that only its own work is timed), and what neither takes alone."""
+    rng = np.random.default_rng(0)
+    n = params.population
+    populations = [rng.uniform(-sub.bound, sub.bound, (n, sub.dimension)) for _ in range(50)]
+    singles = [p[:1] for p in populations]
+
+    def per_call_us(batch: Sequence[FloatArray], repeats: int = 6) -> float:
+        best = float("inf")
+        for _ in range(repeats):
+            started = time.perf_counter()
+            for x in batch:
+                sub.objective(x)
+            best = min(best, (time.perf_counter() - started) / len(batch))
+        return best * 1e6
+
+    def trivial(x: FloatArray) -> tuple[FloatArray, FloatArray]:
+        return np.square(x[:, 0]), np.zeros(len(x))
+
+    optimizer = FireflyOptimizer(settings_from(params, "ifa"))
+    alone = []
+    for seed in range(20):
+        started = time.perf_counter()
+        optimizer.minimize(trivial, sub.dimension, sub.bound, np.random.default_rng(seed))
+        alone.append(time.perf_counter() - started)
+    evaluate_us = per_call_us(populations)
+    evaluations_ms = evaluate_us * (params.iterations + 1) / 1000.0
+    optimiser_ms = float(np.median(alone)) * 1000.0
+    return {
+        "evaluate_population_us": round(evaluate_us, 1),
+        "evaluate_one_candidate_us": round(per_call_us(singles), 1),
+        "evaluations_per_cycle_ms": round(evaluations_ms, 2),
+        "optimiser_alone_ms": round(optimiser_ms, 2),
+        "neither_alone_ms": round(minimize_median_ms - evaluations_ms - optimiser_ms, 2),
+        "note": "evaluate: best of 6 passes over 50 random populations; optimiser: improved "
+        "FA on a trivial objective, median of 20 seeds; the rest of the improved FA's "
+        "minimize median is what the two cost together and neither alone (caches)",
+    }
 
 
 # -- stage 2: peers -------------------------------------------------------------------------
@@ -449,6 +493,8 @@ def run_benchmark(
     progress(f"own FA / IFA: {config.seeds} seeds, n={params.population} it={params.iterations}")
     own = own_stage(scenario, params, sub, config.seeds)
     budget = int(own["ifa"]["minimize"]["evaluations"])
+    progress("split of a cycle: evaluations alone, optimiser alone")
+    split = split_stage(sub, params, own["ifa"]["minimize"]["median_ms"])
     peer_runs = peer_stage(sub, params, budget, config.peer_seeds, config.niapy_small_population)
 
     progress("best-known: long improved-FA and DE runs")
@@ -493,6 +539,7 @@ def run_benchmark(
             "seeds": list(range(config.seeds)),
         },
         "own": own_out,
+        "split": split,
         "peers": {
             "scalarisation": "f = cost if violation == 0 else 1e6 + violation (Deb-consistent)",
             "budget_evaluations": budget,

@@ -73,7 +73,10 @@ def doc() -> dict[str, Any]:
 
 
 def test_structure(doc: dict[str, Any]) -> None:
-    assert set(doc) == {"meta", "problem", "own", "peers", "best_known", "nvn"}
+    assert set(doc) == {"meta", "problem", "own", "split", "peers", "best_known", "nvn"}
+    split = doc["split"]
+    assert split["evaluate_population_us"] > 0 and split["evaluate_one_candidate_us"] > 0
+    assert split["optimiser_alone_ms"] > 0 and split["evaluations_per_cycle_ms"] > 0
     assert doc["meta"]["machine"]["cpu_count"] >= 1
     assert doc["meta"]["machine"]["numpy"] == np.__version__
     budget = doc["problem"]["evaluations_per_cycle"]
