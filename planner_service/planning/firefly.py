@@ -200,8 +200,8 @@ class FireflyOptimizer:
         reinitialised = 0
         row_start = np.arange(n) * n  # flat index of each row of an (n, n) matrix
         diagonal = row_start + np.arange(n)
-        # ln I_i0 = ln(1 - rank_i / n), in float32 like the distances it is compared with.
-        log_light_by_rank = np.log1p(-np.arange(n) / n).astype(np.float32)
+        # ln I_i0 by rank, in float32 like the distances it is compared with.
+        log_light_by_rank = np.log(brightness(np.arange(n))).astype(np.float32)
         log_light = np.empty(n, dtype=np.float32)
         neg_gamma = np.float32(-s.gamma)
         for k in range(s.iterations):
