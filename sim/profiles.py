@@ -16,13 +16,29 @@ Sources (see shared notes/mavlink-facts.md §1-2):
 
 Protocol timeouts are wall-clock seconds, not sim seconds: they belong to the link and to the
 partner, which run in wall time whatever ``--speed`` says.
+
+Flight modes (swarm_common.flight_modes for how HEARTBEAT carries them): each profile models a few
+of its autopilot's modes and says how each flies (sim.world.Steering); DO_SET_MODE / SET_MODE to
+any other mode is DENIED. A vehicle starts in the profile's mission mode.
+- ``px4``: MISSION (AUTO.MISSION) flies the mission; LOITER (AUTO.LOITER, "Hold") circles; RTL
+  (AUTO.RTL) flies home and circles there (NAV_LOITER_RAD 80 m); MANUAL, STABILIZED, ACRO, ALTCTL
+  and POSCTL fly straight on, sticks centred. SET_MODE is answered with COMMAND_ACK for
+  MAV_CMD_DO_SET_MODE, as PX4's commander acknowledges the vehicle command it becomes.
+- ``ardupilot`` (ArduPlane): AUTO flies the mission; LOITER, CIRCLE and GUIDED (which loiters
+  where it is until given a guided target, which this sim does not take) circle; RTL flies home
+  and circles there (WP_LOITER_RAD 60 m); MANUAL, STABILIZE, TRAINING, ACRO, FBWA, FBWB and CRUISE
+  fly straight on. SET_MODE is answered with COMMAND_ACK command 11, SET_MODE's message id
+  (GCS_MAVLINK::handle_set_mode).
+- ``spec`` (MAV_AUTOPILOT_GENERIC): MAV_MODE base modes only: AUTO flies the mission, MANUAL and
+  STABILIZE fly straight on; there is no standard base mode for loiter or return.
 """
 
 from __future__ import annotations
 
 import enum
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
+from sim.world import Steering
 from swarm_common.mavlink import mavlink2
 
 
@@ -42,7 +58,11 @@ class CurrentAfterUpload(enum.Enum):
 class Profile:
     name: str
     autopilot: int  # HEARTBEAT.autopilot (MAV_AUTOPILOT)
-    custom_mode: int  # HEARTBEAT.custom_mode of the vehicle's auto/mission mode
+    mission_mode: str  # the flight mode that flies the mission, and the one it starts in
+    # The modelled flight modes (swarm_common.flight_modes names) and how each flies.
+    modes: dict[str, Steering] = field(hash=False)
+    loiter_radius_m: float  # the autopilot's loiter radius setting; the flown one is at least V/ω
+    set_mode_ack_command: int  # COMMAND_ACK.command answering a SET_MODE message
     home_at_seq0: bool
     request_int: bool  # MISSION_REQUEST_INT (True) or the deprecated MISSION_REQUEST
     out_of_sequence: OutOfSequence
@@ -54,15 +74,30 @@ class Profile:
     ack_on_timeout: bool  # MISSION_ACK OPERATION_CANCELLED when giving up
 
 
-# PX4 custom_mode: main mode AUTO (4) in bits 16-23, sub mode AUTO_MISSION (4) in bits 24-31.
-_PX4_AUTO_MISSION = (4 << 16) | (4 << 24)
-_ARDUPLANE_AUTO = 10
+_STRAIGHT = Steering.STRAIGHT
+_PX4_MODES = {
+    "MISSION": Steering.MISSION,
+    "LOITER": Steering.LOITER,
+    "RTL": Steering.RTL,
+    **dict.fromkeys(("MANUAL", "STABILIZED", "ACRO", "ALTCTL", "POSCTL"), _STRAIGHT),
+}
+_ARDUPLANE_MODES = {
+    "AUTO": Steering.MISSION,
+    **dict.fromkeys(("LOITER", "CIRCLE", "GUIDED"), Steering.LOITER),
+    "RTL": Steering.RTL,
+    **dict.fromkeys(("MANUAL", "STABILIZE", "TRAINING", "ACRO", "FBWA", "FBWB", "CRUISE"),
+                    _STRAIGHT),
+}  # fmt: skip
+_GENERIC_MODES = {"AUTO": Steering.MISSION, "MANUAL": _STRAIGHT, "STABILIZE": _STRAIGHT}
 
 PROFILES: dict[str, Profile] = {
     "spec": Profile(
         name="spec",
         autopilot=mavlink2.MAV_AUTOPILOT_GENERIC,
-        custom_mode=0,
+        mission_mode="AUTO",
+        modes=_GENERIC_MODES,
+        loiter_radius_m=80.0,
+        set_mode_ack_command=mavlink2.MAV_CMD_DO_SET_MODE,
         home_at_seq0=False,
         request_int=True,
         out_of_sequence=OutOfSequence.REREQUEST,
@@ -76,7 +111,10 @@ PROFILES: dict[str, Profile] = {
     "px4": Profile(
         name="px4",
         autopilot=mavlink2.MAV_AUTOPILOT_PX4,
-        custom_mode=_PX4_AUTO_MISSION,
+        mission_mode="MISSION",
+        modes=_PX4_MODES,
+        loiter_radius_m=80.0,  # NAV_LOITER_RAD
+        set_mode_ack_command=mavlink2.MAV_CMD_DO_SET_MODE,
         home_at_seq0=False,
         request_int=True,
         out_of_sequence=OutOfSequence.IGNORE,
@@ -90,7 +128,10 @@ PROFILES: dict[str, Profile] = {
     "ardupilot": Profile(
         name="ardupilot",
         autopilot=mavlink2.MAV_AUTOPILOT_ARDUPILOTMEGA,
-        custom_mode=_ARDUPLANE_AUTO,
+        mission_mode="AUTO",
+        modes=_ARDUPLANE_MODES,
+        loiter_radius_m=60.0,  # WP_LOITER_RAD
+        set_mode_ack_command=mavlink2.MAVLINK_MSG_ID_SET_MODE,
         home_at_seq0=True,
         request_int=False,
         out_of_sequence=OutOfSequence.NACK,

@@ -21,7 +21,7 @@ from sim.mission_server import MissionResult
 from sim.profiles import Profile
 from sim.referee import Referee
 from sim.truth import TruthLog
-from sim.vehicle import Vehicle
+from sim.vehicle import ModeChange, Vehicle
 from sim.world import TICK_S, Event, World
 from swarm_common.mavlink import Message
 from swarm_common.scenario import Scenario
@@ -80,6 +80,7 @@ class Sim:
                 epoch,
                 self._on_mission_result,
                 config.signing,
+                on_mode_change=self._on_mode_change,
             )
             for uav, spec in zip(self.world.own, s.own, strict=True)
         ]
@@ -184,6 +185,12 @@ class Sim:
                 partner_sysid=r.partner_sysid,
                 partner_compid=r.partner_compid,
             )
+
+    def _on_mode_change(self, uav_id: str, m: ModeChange) -> None:
+        log.info("t=%.1f mode %s %s by %d/%d", self.world.t, uav_id, m.name, m.by_sysid,
+                 m.by_compid)  # fmt: skip
+        if self.truth is not None:
+            self.truth.mode(self.world.t, uav_id, m.name, m.mission, m.by_sysid, m.by_compid)
 
     def _on_message(self, msg: Message, route: Route) -> None:
         target = getattr(msg, "target_system", None)

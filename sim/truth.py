@@ -2,8 +2,14 @@
 
 Records (issue 3): first ``scenario`` (the rules and who is who), then ``state`` at every world tick
 (10 per sim second: position and paper-convention heading of every aircraft), and ``event`` records
-(strike, lost, mission_accepted, mission_rejected, end). An engagement is judged from this file,
-never from the planner's belief.
+(strike, lost, mission_accepted, mission_rejected, mode, end). An engagement is judged from this
+file, never from the planner's belief.
+
+Every own UAV starts in its mission mode; a ``mode`` event marks each change after that:
+``{"type":"event","t":..,"event":"mode","id":"UAV1","mode":"LOITER","mission":false,
+"by_sysid":245,"by_compid":190}`` (``mode`` a swarm_common.flight_modes name, ``mission`` whether
+that mode flies the uploaded mission, ``by_*`` who asked), so that a judge can tell when each UAV
+was the operator's. ``t`` is the last tick before the change: the mode flies from the next one.
 """
 
 from __future__ import annotations
@@ -67,6 +73,12 @@ class TruthLog:
 
     def event(self, t: float, event: str, id: str | None, **detail: object) -> None:
         self._write({"type": "event", "t": round(t, 3), "event": event, "id": id, **detail})
+
+    def mode(
+        self, t: float, id: str, mode: str, mission: bool, by_sysid: int, by_compid: int
+    ) -> None:
+        self.event(t, "mode", id, mode=mode, mission=mission, by_sysid=by_sysid,
+                   by_compid=by_compid)  # fmt: skip
 
     def close(self) -> None:
         self._file.close()

@@ -1,10 +1,17 @@
 """One own UAV as a MAVLink 2 system (scenario sysid, compid 1): streams, commands, missions.
 
-Streams, in sim time: HEARTBEAT 1 Hz (MAV_TYPE_FIXED_WING, armed, in its auto mode),
-GLOBAL_POSITION_INT 10 Hz, MISSION_CURRENT 1 Hz, SYSTEM_TIME 1 Hz, and MISSION_ITEM_REACHED when an
-item is reached. It answers what real clients ask on connect so that they do not stall
-(AUTOPILOT_VERSION, PARAM_REQUEST_LIST; any other command gets COMMAND_ACK UNSUPPORTED, as the
-command protocol requires an ACK for every COMMAND_LONG/COMMAND_INT).
+Streams, in sim time: HEARTBEAT 1 Hz (MAV_TYPE_FIXED_WING, armed, its flight mode encoded as its
+autopilot does: swarm_common.flight_modes), GLOBAL_POSITION_INT 10 Hz, MISSION_CURRENT 1 Hz (with
+mission_mode 1 in the mission mode, 2 suspended in any other), SYSTEM_TIME 1 Hz, and
+MISSION_ITEM_REACHED when an item is reached. It answers what real clients ask on connect so that
+they do not stall (AUTOPILOT_VERSION, PARAM_REQUEST_LIST; any other command gets COMMAND_ACK
+UNSUPPORTED, as the command protocol requires an ACK for every COMMAND_LONG/COMMAND_INT).
+
+Flight modes: it starts in its profile's mission mode and changes mode only when a ground station
+asks, with MAV_CMD_DO_SET_MODE (COMMAND_LONG or COMMAND_INT: param1 base mode, param2 custom main
+mode or ArduPilot mode number, param3 PX4 sub mode) or the SET_MODE message: COMMAND_ACK ACCEPTED,
+or DENIED for a mode its profile does not model (and, as ArduPilot, for a PX4/ArduPilot request
+without MAV_MODE_FLAG_CUSTOM_MODE_ENABLED). How each mode flies is sim.world.Steering.
 
 A lost UAV is down: it stops flying (``alive`` false in the truth log) but keeps its MAVLink link,
 reporting MAV_STATE_FLIGHT_TERMINATION and a frozen position, so that ground software keeps its
@@ -22,8 +29,8 @@ from sim.link import Route
 from sim.mission_items import RELATIVE_ALT_FRAMES, MissionItem
 from sim.mission_server import MissionResult, MissionServer, Partner
 from sim.profiles import Profile
-from sim.world import ACCEPTANCE_RADIUS_KM, OwnUav
-from swarm_common import geo
+from sim.world import ACCEPTANCE_RADIUS_KM, OwnUav, Steering
+from swarm_common import flight_modes, geo
 from swarm_common.mavlink import (
     MAV_COMP_ID_ALL,
     MAV_COMP_ID_AUTOPILOT1,
@@ -42,11 +49,9 @@ log = logging.getLogger(__name__)
 TICKS_PER_SECOND = 10  # world ticks of 0.1 s
 SLOW_STREAM_EVERY = 10  # HEARTBEAT, MISSION_CURRENT, SYSTEM_TIME: 1 Hz
 
-_BASE_MODE = (
-    mavlink2.MAV_MODE_FLAG_SAFETY_ARMED
-    | mavlink2.MAV_MODE_FLAG_AUTO_ENABLED
-    | mavlink2.MAV_MODE_FLAG_GUIDED_ENABLED
-    | mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+# Autopilots whose modes are custom modes: a mode request without the flag names none of them.
+_CUSTOM_MODE_AUTOPILOTS = frozenset(
+    {mavlink2.MAV_AUTOPILOT_PX4, mavlink2.MAV_AUTOPILOT_ARDUPILOTMEGA}
 )
 _CAPABILITIES = (
     mavlink2.MAV_PROTOCOL_CAPABILITY_MISSION_INT
@@ -67,6 +72,16 @@ class Param:
     value: float
 
 
+@dataclass(frozen=True)
+class ModeChange:
+    """A flight-mode change and who asked for it, for the truth log."""
+
+    name: str  # swarm_common.flight_modes name
+    mission: bool  # the new mode flies the mission
+    by_sysid: int
+    by_compid: int
+
+
 class Vehicle:
     def __init__(
         self,
@@ -79,6 +94,7 @@ class Vehicle:
         unix_epoch_s: float,
         on_mission_result: Callable[[str, MissionResult], None],
         signing: Signing | None = None,
+        on_mode_change: Callable[[str, ModeChange], None] | None = None,
     ) -> None:
         self.uav = uav
         self.sysid = spec.sysid
@@ -90,6 +106,12 @@ class Vehicle:
         self._encoder = Encoder(self.sysid, self.compid, signing)
         self._unix_epoch_s = unix_epoch_s
         self._t = 0.0
+        self._on_mode_change = on_mode_change
+        self.mode = flight_modes.decode(
+            profile.autopilot, *flight_modes.encode(profile.autopilot, profile.mission_mode)
+        )
+        uav.loiter_radius_km = profile.loiter_radius_m / 1000.0
+        uav.set_steering(profile.modes[self.mode.name])
         self._params = (
             Param("SYSID_THISMAV", float(self.sysid)),
             Param("WP_RADIUS", ACCEPTANCE_RADIUS_KM * 1000.0),
@@ -178,11 +200,12 @@ class Vehicle:
             self._links.reply(data, to.route)
 
     def _heartbeat(self) -> Message:
+        base_mode, custom_mode = flight_modes.encode(self._profile.autopilot, self.mode.name)
         return mavlink2.MAVLink_heartbeat_message(
             mavlink2.MAV_TYPE_FIXED_WING,
             self._profile.autopilot,
-            _BASE_MODE,
-            self._profile.custom_mode,
+            base_mode | mavlink2.MAV_MODE_FLAG_SAFETY_ARMED,
+            custom_mode,
             self._system_status(),
             3,
         )
@@ -223,7 +246,7 @@ class Vehicle:
             seq,
             total if total else UINT16_MAX,
             state,
-            1,  # mission_mode 1: in mission mode
+            1 if self.mode.mission else 2,  # mission_mode: 1 in mission mode, 2 suspended
         )
 
     def _send_mission_current(self) -> None:
@@ -252,6 +275,8 @@ class Vehicle:
         elif kind == "PARAM_SET":
             # Read-only parameters: the reply carries the unchanged value, as the spec wants.
             self._on_param_read(msg, Partner.of(msg, route))
+        elif kind == "SET_MODE":  # superseded by DO_SET_MODE, still sent (pymavlink, scripts)
+            self._on_set_mode_msg(msg, Partner.of(msg, route))
 
     def _on_command(self, msg: Message, partner: Partner) -> None:
         command = int(msg.command)
@@ -260,6 +285,11 @@ class Vehicle:
         if command == mavlink2.MAV_CMD_DO_SET_MISSION_CURRENT:
             ok = self.missions.set_current(int(msg.param1))
             result = mavlink2.MAV_RESULT_ACCEPTED if ok else mavlink2.MAV_RESULT_FAILED
+        elif command == mavlink2.MAV_CMD_DO_SET_MODE:
+            custom = flight_modes.command_custom_mode(
+                self._profile.autopilot, float(msg.param2), float(msg.param3)
+            )
+            result = self._request_mode(_flags(float(msg.param1)), custom, partner)
         elif command == mavlink2.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
             result, follow_up = mavlink2.MAV_RESULT_ACCEPTED, self._autopilot_version()
         elif command == mavlink2.MAV_CMD_REQUEST_MESSAGE:
@@ -274,6 +304,38 @@ class Vehicle:
         )
         if follow_up is not None:
             self._send(follow_up, partner)
+
+    def _on_set_mode_msg(self, msg: Message, partner: Partner) -> None:
+        result = self._request_mode(int(msg.base_mode), int(msg.custom_mode), partner)
+        self._send(
+            mavlink2.MAVLink_command_ack_message(
+                self._profile.set_mode_ack_command, result, 0, 0, partner.sysid, partner.compid
+            ),
+            partner,
+        )
+
+    def _request_mode(self, base_mode: int, custom_mode: int, by: Partner) -> int:
+        """Switch to the requested mode if the profile models it; returns the MAV_RESULT."""
+        autopilot = self._profile.autopilot
+        custom_flag = base_mode & mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+        if not self.alive or (autopilot in _CUSTOM_MODE_AUTOPILOTS and not custom_flag):
+            return mavlink2.MAV_RESULT_DENIED  # down for good; or no custom mode named
+        mode = flight_modes.decode(autopilot, base_mode, custom_mode)
+        steering = self._profile.modes.get(mode.name)
+        if steering is None:
+            log.info("sysid %d: mode %s denied (not modelled)", self.sysid, mode.name)
+            return mavlink2.MAV_RESULT_DENIED
+        if mode != self.mode:  # the mode it is in already is not entered again
+            self._enter(mode, steering, by)
+        return mavlink2.MAV_RESULT_ACCEPTED
+
+    def _enter(self, mode: flight_modes.FlightMode, steering: Steering, by: Partner) -> None:
+        self.mode = mode
+        self.uav.set_steering(steering)
+        if self._on_mode_change is not None:
+            self._on_mode_change(
+                self.uav.id, ModeChange(mode.name, mode.mission, by.sysid, by.compid)
+            )
 
     def _requested_message(self, msg_id: int) -> Message | None:
         makers: dict[int, Callable[[], Message]] = {
@@ -305,3 +367,8 @@ class Vehicle:
             if p.name == name or (index >= 0 and i == index and not name):
                 self._send(self._param_value(i), partner)
                 return
+
+
+def _flags(param: float) -> int:
+    """A base mode carried in a float command parameter (NaN and out of range: no flags)."""
+    return int(param) & 0xFF if 0.0 <= param < 256.0 else 0
