@@ -22,6 +22,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 from swarm_common.signing import (
     Signing,
     SigningStats,
+    follow_clock,
     sign_outgoing,
     verify_incoming,
     verifying_mavlink_class,
@@ -81,12 +82,14 @@ _VerifyingMAVLink = verifying_mavlink_class(mavlink2.MAVLink)
 
 class Encoder:
     """Packs messages as one MAVLink 2 source (sysid/compid) with its own sequence counter;
-    signed (pymavlink ``sign_outgoing``) when given a ``Signing``."""
+    signed (pymavlink ``sign_outgoing``) when given a ``Signing``, each packet stamped
+    max(previous + 1, now) so that receivers started at any time accept the stream."""
 
     def __init__(self, sysid: int, compid: int, signing: Signing | None = None) -> None:
         if not 1 <= sysid <= 255 or not 1 <= compid <= 255:
             raise ValueError(f"invalid source ids {sysid}/{compid}: compid 0 is for targeting only")
         self._mav = mavlink2.MAVLink(None, srcSystem=sysid, srcComponent=compid)
+        self._signing = signing
         if signing is not None:
             sign_outgoing(self._mav, signing)
 
@@ -99,6 +102,8 @@ class Encoder:
         return int(self._mav.srcComponent)
 
     def encode(self, msg: Message) -> bytes:
+        if self._signing is not None:
+            follow_clock(self._mav.signing, self._signing.clock)
         data = bytes(msg.pack(self._mav))
         self._mav.seq = (self._mav.seq + 1) % 256
         return data

@@ -7,8 +7,12 @@ minute behind our clock). This module only
 
 - reads the 32-byte secret key from a file that must not be readable by group or others
   (as PX4 keeps ``mavlink-signing-key.bin`` at mode 0600);
-- sets up an outgoing ``MAVLink`` object (``sign_outgoing``, ``link_id``, a timestamp from the OS
-  clock, as ``mavutil.setup_signing`` does);
+- makes both sides' timestamps follow the clock (``Signing.clock``, the OS clock, ``follow_clock``):
+  pymavlink's ``sign_packet`` adds 1 per packet and never reads the clock, and our encoders
+  decode nothing, so a minute after start their stamps would fall outside the window a receiver
+  started since gives a new stream. Every timestamp we sign with is max(last + 1, now), and a
+  verifier judges new streams against max(newest verified, now);
+- sets up an outgoing ``MAVLink`` object (``sign_outgoing``, ``link_id``);
 - sets up an incoming one with the accept policy (``allow_unsigned_callback``) and counters that
   tell a bad signature from a replay from an unsigned packet;
 - undoes one pymavlink weakness: ``check_signature`` records a stream's timestamp *before* it
@@ -24,6 +28,7 @@ import secrets
 import stat
 import struct
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -47,6 +52,7 @@ class Signing:
     key: bytes = field(repr=False)  # never in logs or status
     require: bool = True  # False: unsigned packets are accepted (and counted); bad ones never
     link_id: int = 0
+    clock: Callable[[], float] = field(default=time.time, repr=False, compare=False)  # Unix s
 
     def __post_init__(self) -> None:
         if len(self.key) != KEY_BYTES:
@@ -111,23 +117,35 @@ def write_key(path: str | Path) -> bytes:
     return key
 
 
-def timestamp_now() -> int:
+def timestamp_now(clock: Callable[[], float] = time.time) -> int:
     """The MAVLink signing timestamp of this instant (10 us units since 2015-01-01)."""
-    return int((time.time() - MAVLINK_EPOCH_UNIX_S) * TIMESTAMP_UNITS_PER_S)
+    return int((clock() - MAVLINK_EPOCH_UNIX_S) * TIMESTAMP_UNITS_PER_S)
+
+
+def follow_clock(state: Any, clock: Callable[[], float]) -> None:
+    """Raise a pymavlink signing state's ``timestamp`` to ``clock``'s now if it is behind.
+
+    pymavlink signs with ``timestamp`` and then adds 1 (never reading the clock), and judges a
+    new stream against it; done before every signature and every check, this makes outgoing
+    stamps max(last + 1, now), strictly increasing even within one 10 us tick, and our time for
+    a new stream's one-minute window right after any silence."""
+    state.timestamp = max(state.timestamp, timestamp_now(clock))
 
 
 def sign_outgoing(mav: Any, signing: Signing) -> None:
-    """Make pymavlink sign everything ``mav`` packs from now on."""
+    """Make pymavlink sign everything ``mav`` packs from now on; call ``follow_clock`` before
+    each pack (``swarm_common.mavlink.Encoder`` does)."""
     mav.signing.secret_key = signing.key
     mav.signing.link_id = signing.link_id
-    mav.signing.timestamp = timestamp_now()
+    mav.signing.timestamp = timestamp_now(signing.clock)
     mav.signing.sign_outgoing = True
 
 
 def verify_incoming(mav: Any, signing: Signing, stats: SigningStats) -> None:
     """Make pymavlink check every packet ``mav`` decodes; ``mav`` must be a VerifyingMAVLink."""
     mav.signing.secret_key = signing.key
-    mav.signing.timestamp = timestamp_now()  # a new stream may be at most 1 min behind this
+    mav.signing.timestamp = timestamp_now(signing.clock)
+    mav.signing_clock = signing.clock
     mav.signing_stats = stats
 
     def allow_unsigned(m: Any, msg_id: int) -> bool:
@@ -158,8 +176,12 @@ def verifying_mavlink_class(base: type) -> type:
     class VerifyingMAVLink(base):
         last_check_failed = False
         signing_stats: SigningStats | None = None
+        signing_clock: Callable[[], float] | None = None
 
         def check_signature(self, msgbuf: bytearray, src_system: int, src_component: int) -> bool:
+            if self.signing_clock is not None:
+                # A new stream may be at most one minute behind max(newest verified, now).
+                follow_clock(self.signing, self.signing_clock)
             link_id, ts = signature_fields(msgbuf)
             stream = (link_id, src_system, src_component)
             known = self.signing.stream_timestamps.get(stream)

@@ -115,16 +115,31 @@ class MissionClient:
     """The mission protocol with one vehicle (sysid/compid) over the service's link.
 
     One transfer at a time per vehicle: callers serialise (the service's uploader does).
+    ``timing`` is one link's settings, or every link's in ``link.endpoints`` order: then each
+    transfer runs with the settings of the link the vehicle was last heard on (the first link's
+    while it has not been heard), looked up when the transfer starts.
     """
 
-    def __init__(self, link: Link, sysid: int, compid: int, timing: LinkConfig) -> None:
+    def __init__(
+        self, link: Link, sysid: int, compid: int, timing: LinkConfig | Sequence[LinkConfig]
+    ) -> None:
         self.link = link
         self.sysid = sysid
         self.compid = compid
-        self.timing = timing
+        self._timings = (timing,) if isinstance(timing, LinkConfig) else tuple(timing)
+        if not self._timings:
+            raise ValueError("MissionClient needs the timing of at least one link")
         self._queue: asyncio.Queue[Message] = asyncio.Queue()
         self._stop_listening: Callable[[], None] | None = None
         self.current_seq: int | None = None  # last MISSION_CURRENT.seq
+
+    @property
+    def timing(self) -> LinkConfig:
+        """The settings of the link the vehicle is heard on now (the first link's if none)."""
+        heard = self.link.systems.get(self.sysid)
+        if heard is not None and heard.endpoint < len(self._timings):
+            return self._timings[heard.endpoint]
+        return self._timings[0]
 
     def __enter__(self) -> MissionClient:
         self._stop_listening = self.link.listen(self._on_message)
@@ -188,6 +203,7 @@ class MissionClient:
     async def upload(self, items: Sequence[MissionItemInt]) -> UploadReport:
         """Upload ``items`` (seq 0..n-1); raises MissionTimeout or MissionRejected."""
         self._drain()
+        timing = self.timing  # one transfer, one link's settings, even if the vehicle moves
         started = time.monotonic()
         count = len(items)
         count_msg = mavlink2.MAVLink_mission_count_message(
@@ -200,14 +216,14 @@ class MissionClient:
         while True:
             msg = await self._next(
                 ("MISSION_REQUEST", "MISSION_REQUEST_INT", "MISSION_ACK"),
-                self.timing.mission_timeout_s,
+                timing.mission_timeout_s,
             )
             if msg is None:
                 silent += 1
-                if silent > self.timing.retries:
+                if silent > timing.retries:
                     raise MissionTimeout(
                         f"sysid {self.sysid}: upload of {count} items: no answer after "
-                        f"{self.timing.retries} retries (last item sent: {last_sent})"
+                        f"{timing.retries} retries (last item sent: {last_sent})"
                     )
                 retries += 1
                 if not requested:
@@ -243,13 +259,15 @@ class MissionClient:
     async def download(self) -> list[MissionItemInt]:
         """The mission the vehicle holds, as it reports it (ArduPilot: home at seq 0)."""
         self._drain()
+        timing = self.timing
         count_msg = await self._ask(
             mavlink2.MAVLink_mission_request_list_message(
                 self.sysid, self.compid, MAV_MISSION_TYPE_MISSION
             ),
             "MISSION_COUNT",
             lambda m: True,
-            self.timing.mission_timeout_s,
+            timing.mission_timeout_s,
+            timing.retries,
         )
         items = []
         for seq in range(int(count_msg.count)):
@@ -259,7 +277,8 @@ class MissionClient:
                 ),
                 "MISSION_ITEM_INT",
                 _seq_is(seq),
-                self.timing.item_timeout_s,
+                timing.item_timeout_s,
+                timing.retries,
             )
             items.append(MissionItemInt.of(msg))
         self._send(
@@ -270,9 +289,14 @@ class MissionClient:
         return items
 
     async def _ask(
-        self, request: Message, kind: str, match: Callable[[Message], bool], timeout: float
+        self,
+        request: Message,
+        kind: str,
+        match: Callable[[Message], bool],
+        timeout: float,
+        retries: int,
     ) -> Message:
-        for _ in range(self.timing.retries + 1):
+        for _ in range(retries + 1):
             self._send(request)
             deadline = time.monotonic() + timeout
             while (left := deadline - time.monotonic()) > 0:
@@ -285,16 +309,17 @@ class MissionClient:
                     continue
                 if match(msg):
                     return msg
-        raise MissionTimeout(f"sysid {self.sysid}: no {kind} after {self.timing.retries} retries")
+        raise MissionTimeout(f"sysid {self.sysid}: no {kind} after {retries} retries")
 
     # --- set current ----------------------------------------------------------------------
 
     async def set_current(self, seq: int) -> None:
         """Make ``seq`` current; confirmed when MISSION_CURRENT reports it."""
         self._drain()
+        timing = self.timing
         command = mavlink2.MAV_CMD_DO_SET_MISSION_CURRENT
         use_command = True
-        for _ in range(self.timing.retries + 1):
+        for _ in range(timing.retries + 1):
             if use_command:
                 self._send(
                     mavlink2.MAVLink_command_long_message(
@@ -305,7 +330,7 @@ class MissionClient:
                 self._send(
                     mavlink2.MAVLink_mission_set_current_message(self.sysid, self.compid, seq)
                 )
-            deadline = time.monotonic() + self.timing.mission_timeout_s
+            deadline = time.monotonic() + timing.mission_timeout_s
             while (left := deadline - time.monotonic()) > 0:
                 msg = await self._next(("COMMAND_ACK", "MISSION_CURRENT"), left)
                 if msg is None:
