@@ -11,6 +11,8 @@ links:                    # MAVLink 2 endpoints, loopback only (put mavlink-rout
     item_timeout_s: 0.25         # wait for each item on download (spec: 0.25)
     retries: 5                   # then the transfer fails with a timeout (spec: 5)
   # - url: udpout:127.0.0.1:14551  # a second link, e.g. a router port; radios want longer timeouts
+  # A vehicle's transfers use the timing of the link it was last heard on (the first link's until
+  # it is heard), looked up as each transfer starts.
 
 autopilot_flavour: px4    # px4 | generic: the first waypoint is seq 0; ardupilot: seq 0 is home
 
@@ -37,6 +39,9 @@ planner:
   upload_tolerance_m: 25  # a plan whose waypoints all moved less than this is not re-uploaded
   # algorithm: fa         # inline keys override the scenario's (also: rules:, params:, speed_mps,
                           # area_half_width_km, altitude_m)
+  # cycle_timeout_s: 3.0  # a cycle's plan not back within this (vehicle seconds like dt_s; default
+                          # 3 x dt_s, never under 3 s of wall clock): the planning process is killed,
+                          # the cycle uploads nothing, its standby spare plans the next one
 
 dt_s: 1.0                 # RHC control horizon Δt: one snapshot, plan and upload per Δt
 

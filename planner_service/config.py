@@ -83,6 +83,13 @@ class TrackLimits:
     max_speed_mps: float = 1000.0  # reports faster than this are wild values
 
 
+MIN_CYCLE_TIMEOUT_WALL_S = 3.0
+"""PlannerConfig.cycle_timeout_wall_s never goes below this: a plan's compute time does not shrink
+when a SITL runs faster. Plans take 20-50 ms on a quiet machine; next to a speed-4 SITL on the
+shared 2-core machine at load 8-11 they took 0.6-2.0 s, where 3 Δt is only 0.75 s of wall clock.
+(At time scale 1 and Δt = 1 s the default, 3 Δt, is this anyway.)"""
+
+
 @dataclass(frozen=True)
 class PlannerConfig:
     rules: Rules
@@ -92,6 +99,16 @@ class PlannerConfig:
     altitude_m: float  # mission item z, metres above home (MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
     seed: int = 1
     upload_tolerance_m: float = 25.0  # a plan whose waypoints all moved less is not re-uploaded
+    # Vehicle seconds, like dt_s; None is 3 x dt_s. What it bounds is how far the vehicles fly on
+    # their last mission behind a hung planner, so it scales with time_scale as Δt does and one
+    # file fits the aircraft and the rehearsal. 3 Δt: a plan takes 20-50 ms against Δt = 1 s,
+    # and an RHC plan several Δt old is worth little anyway.
+    cycle_timeout_s: float | None = None
+
+    def cycle_timeout_wall_s(self, dt_s: float, time_scale: float) -> float:
+        """The wall-clock wait for a cycle's plan before the planning process is replaced."""
+        vehicle_s = 3.0 * dt_s if self.cycle_timeout_s is None else self.cycle_timeout_s
+        return max(vehicle_s / time_scale, MIN_CYCLE_TIMEOUT_WALL_S)
 
 
 @dataclass(frozen=True)
@@ -253,6 +270,9 @@ def _read_planner(f: Fields, config_path: Path) -> PlannerConfig:
         altitude_m=f.number("altitude_m", base.altitude_m, lo=0.0, hi=20000.0),
         seed=f.integer("seed", 1, lo=0),
         upload_tolerance_m=f.number("upload_tolerance_m", 25.0, lo=0.0, hi=10000.0),
+        cycle_timeout_s=f.number("cycle_timeout_s", lo=0.0, lo_open=True, hi=600.0)
+        if f.has("cycle_timeout_s")
+        else None,
     )
     f.reject_unknown()
     return planner

@@ -36,10 +36,15 @@ from planner_service.mavlink.link import Link
 from planner_service.mavlink.mission_client import MissionClient
 from planner_service.mavlink.mission_items import first_seq, mission_items
 from planner_service.mavlink.tracks import SnapshotReport, TrackStore
-from planner_service.plan_worker import PlannerProcess, PlannerSpec
+from planner_service.plan_worker import (
+    PlannerError,
+    PlannerProcess,
+    PlannerRestarting,
+    PlannerSpec,
+)
 from planner_service.planning.rhc import CyclePlan, is_done
 from planner_service.planning.snapshot import OwnState, Snapshot
-from planner_service.sdnotify import Notifier
+from planner_service.sdnotify import Notifier, ProgressWatchdog
 from planner_service.silent_track import predicted_path
 from planner_service.uploader import UploadJob, UploadOutcome, VehicleUploader
 from swarm_common.mavlink import Message, mavlink2
@@ -109,21 +114,29 @@ class Service:
         self.link = Link(tuple(lc.endpoint for lc in c.links), c.identity, signing=c.signing)
         self.tracks = TrackStore(c)
         p = c.planner
+        period = c.dt_s / c.time_scale
         self.planner = PlannerProcess(
-            PlannerSpec(p.rules, p.params, p.speed_mps, p.area_half_width_km, seed=p.seed)
+            PlannerSpec(p.rules, p.params, p.speed_mps, p.area_half_width_km, seed=p.seed),
+            timeout_s=p.cycle_timeout_wall_s(c.dt_s, c.time_scale),
         )
-        # Per-vehicle mission timing: the link it sits behind is known only once it is heard, so
-        # the first link's settings apply (one radio type per deployment is the common case).
-        timing = c.links[0]
+        # Every link's mission timing: each transfer uses that of the link the vehicle is heard on
+        # at its start (the first link's until it is heard), since radios want longer timeouts.
         self.uploaders = {
             u.id: VehicleUploader(
                 u,
-                MissionClient(self.link, u.sysid, u.compid, timing),
+                MissionClient(self.link, u.sysid, u.compid, c.links),
                 p.upload_tolerance_m / 1000.0,
             )
             for u in c.own
         }
         self.notifier = Notifier()
+        # The longest gap between completed cycles around one planner fault: the last good cycle
+        # began at most Δt before the faulty one, whose plan is cut off at the deadline T; the
+        # spare serves the next cycle, within Δt, whose plan is back within T (or it is a fault
+        # too) and whose uploads wait at most to its Δt: 2 T + 2 Δt, and one Δt for scheduling.
+        # One fault is no reason for systemd to step in; two before a new spare is ready (a
+        # cold start: seconds), or a planner that never answers, is.
+        self.watchdog = ProgressWatchdog(self.notifier, 2 * self.planner.timeout_s + 3 * period)
         self.probe = LoopProbe()
         self._executor: ThreadPoolExecutor | None = None
         self._tasks: list[asyncio.Task[None]] = []
@@ -230,11 +243,8 @@ class Service:
                 log.info("waiting for first reports from %s", ", ".join(report.never_heard))
 
     async def _watchdog(self) -> None:
-        period = self.notifier.watchdog_period_s
-        assert period is not None
-        while True:
-            self.notifier.watchdog()
-            await asyncio.sleep(period)
+        """WATCHDOG=1 only while cycles complete (``sdnotify.ProgressWatchdog``)."""
+        await self.watchdog.run()
 
     def _on_mission_current(self, msg: Message) -> None:
         if msg.get_type() != "MISSION_CURRENT":
@@ -287,14 +297,24 @@ class Service:
 
     async def _cycle(self, k: int, deadline: float) -> None:
         loop = asyncio.get_running_loop()
+        self.watchdog.arm(time.monotonic())  # from the first cycle on, progress is owed
         bytes_before = self.link.bytes_sent()
         started_unix = time.time()
         snap = self.take_snapshot()
         report = self._report
         t_plan = time.perf_counter()
+        # Nothing below is uploaded unless the plan comes back: on any failure the vehicles
+        # keep the whole missions they hold. The step waits at most the cycle deadline, in the
+        # executor's thread, so the loop goes on serving the link meanwhile.
         try:
-            plan = await loop.run_in_executor(self._executor, self.planner.step, snap)
-        except Exception:  # a planner bug must not stop the daemon; the vehicles fly on
+            plan = await loop.run_in_executor(self._executor, self.planner.step, snap, k)
+        except PlannerRestarting as exc:  # counted as skipped by the planner
+            log.info("%s: cycle skipped, the vehicles keep their missions", exc)
+            return
+        except PlannerError as exc:  # timeout, crash, planner error: counted by the planner
+            log.warning("%s; nothing uploaded, the vehicles keep their missions", exc)
+            return
+        except Exception:  # a bug of ours must not stop the daemon; the vehicles fly on
             log.exception("cycle %d: planning failed", k)
             return
         plan_ms = (time.perf_counter() - t_plan) * 1000.0
@@ -328,13 +348,14 @@ class Service:
             overrun_ms=round(max(0.0, loop.time() - deadline) * 1000.0, 1),
             feasible=plan.feasible,
             cost=None if r is None else round(float(r.cost), 5),
-            violation=None if r is None else round(float(r.violation), 5),
+            violation=None if r is None else round(r.total_violation, 5),
             done=tuple(sorted(self.done)),
             silent=report.silent_own,
             dropped=report.dropped_enemies,
         )
         self.cycles.append(metrics)
         self.cycle_count += 1
+        self.watchdog.progress(time.monotonic())
         if report.silent_own:
             log.warning(
                 "cycle %d: silent, left out of the plan: %s", k, ", ".join(report.silent_own)
@@ -412,6 +433,15 @@ class Service:
                 uid: {**asdict(up.counters), "busy": up.busy, "last_error": up.last_error}
                 for uid, up in self.uploaders.items()
             },
+            "planner": {
+                "pid": self.planner.pid,
+                "state": self.planner.state,
+                "spare_pid": self.planner.spare_pid,
+                "spare_ready": self.planner.spare_ready,
+                "cycle_timeout_s": round(self.planner.timeout_s, 3),  # wall clock
+                **asdict(self.planner.stats),
+            },
+            "watchdog": self.watchdog.status(now),
         }
 
     def missions(self) -> list[dict[str, Any]]:

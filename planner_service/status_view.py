@@ -1,7 +1,9 @@
-"""``planner-service status`` as text: links, track ages, last cycles and upload counters."""
+"""``planner-service status`` as text: links, planner process and watchdog, track ages, last
+cycles and upload counters."""
 
 from __future__ import annotations
 
+import time
 from typing import Any
 
 
@@ -33,6 +35,7 @@ def status_text(s: dict[str, Any]) -> str:
                 f"{sig['replayed']} replayed, {sig['stale_stream']} stale, unsigned "
                 f"{sig['unsigned_rejected']} rejected / {sig['unsigned_accepted']} accepted"
             )
+    lines += _planner_lines(s)
     lines.append("tracks:")
     for t in s["tracks"]:
         age = "never heard" if t["age_s"] is None else f"{t['age_s']:.2f} s ({t['source']})"
@@ -58,3 +61,49 @@ def status_text(s: dict[str, Any]) -> str:
             f"retries {u['retries']}{error}"
         )
     return "\n".join(lines)
+
+
+def _planner_lines(s: dict[str, Any]) -> list[str]:
+    """The planning process and whether systemd's watchdog is fed (absent from older daemons)."""
+    lines = []
+    p = s.get("planner")
+    if p is not None:
+        if p["spare_pid"] is None:
+            spare = "no spare"
+        else:
+            spare = f"spare {p['spare_pid']} {'ready' if p['spare_ready'] else 'starting'}"
+        lines.append(
+            f"planner process: pid {p['pid'] if p['pid'] is not None else '-'}, {p['state']}, "
+            f"{spare}, deadline {p['cycle_timeout_s']:.3g} s; {p['restarts']} restarts "
+            f"({p['timeouts']} timeouts, {p['crashes']} crashes, {p['restart_failures']} failed "
+            f"to start), {p['errors']} planner errors, {p['skipped']} cycles skipped restarting"
+        )
+        r = p.get("last_restart")
+        if r is not None:
+            at = time.strftime("%H:%M:%S", time.localtime(r["at_unix"]))
+            why = r["reason"]
+            if r["waited_s"] is not None:
+                why += f" after {r['waited_s']:.2f} s"
+            if r["ready_after_s"] is not None:
+                outcome = f"pid {r['new_pid']} ready in {r['ready_after_s']:.2f} s"
+            elif r["failed"] is not None:
+                outcome = f"pid {r['new_pid']} failed: {r['failed']}"
+            else:
+                outcome = f"pid {r['new_pid']} starting"
+            cycle = "-" if r["cycle"] is None else r["cycle"]
+            lines.append(
+                f"  last restart: cycle {cycle}, {why}, at {at}; killed pid {r['old_pid']} "
+                f"(exit {r['old_exitcode']}); {outcome}"
+            )
+    w = s.get("watchdog")
+    if w is not None:
+        age = "no cycle yet" if w["progress_age_s"] is None else f"{w['progress_age_s']:.1f} s"
+        if not w["enabled"]:
+            state = "off (no WATCHDOG_USEC)"
+        else:
+            state = "fed" if w["fed"] else "NOT FED (no cycle completes)"
+        lines.append(
+            f"watchdog: {state}; last progress {age} ago, bound {w['bound_s']:.1f} s, "
+            f"{w['pings']} pings, starved {w['starved']} times"
+        )
+    return lines
