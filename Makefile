@@ -29,3 +29,4 @@ bench: $(STAMP)
 
 clean:
 	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache
+	find . -path ./$(VENV) -prune -o -name '*.nb[ic]' -print | xargs rm -f  # numba's kernel cache

@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from planner_service.runtime import tune_for_planning
 from planner_service.simulate import run_engagement
 from sim.world import TICK_S, World
 from swarm_common.scenario import PlannerParams, Scenario, load_scenario
@@ -69,6 +70,7 @@ def strike_lower_bound(scenario: Scenario, seed: int) -> float | None:
 
 
 def _one(args: tuple[Scenario, str, int]) -> dict[str, Any]:
+    tune_for_planning()  # in each worker process
     scenario, algo, seed = args
     summary = run_engagement(scenario, algorithm=algo, seed=seed).summary()
     summary["seed"] = seed

@@ -41,11 +41,17 @@ INFEASIBLE_BASE = 1e6
 """Penalty floor for infeasible plans: above every feasible cost of this problem."""
 
 
+TIER_WEIGHTS = np.array([1e6, 1e4, 1e2, 1.0])
+"""Violation tiers (most severe first) as one number for scalar optimisers: an approximation of
+our lexicographic order that holds while each tier's violation stays under 100."""
+
+
 def penalised(cost: FloatArray, violation: FloatArray) -> FloatArray:
-    """Deb-consistent scalarisation: cost where feasible, 1e6 + violation where not."""
+    """Deb-consistent scalarisation: cost where feasible, 1e6 + weighted violation where not."""
     cost = np.asarray(cost, dtype=float)
-    violation = np.asarray(violation, dtype=float)
-    return np.where(violation == 0.0, cost, INFEASIBLE_BASE + violation)
+    tiers = np.atleast_2d(np.asarray(violation, dtype=float))
+    total = TIER_WEIGHTS[-len(tiers) :] @ tiers
+    return np.where(total == 0.0, cost, INFEASIBLE_BASE + total)
 
 
 @dataclass(frozen=True)
@@ -94,7 +100,7 @@ class CountingObjective:
             seconds=seconds,
             evaluations=self.points,
             cost=float(cost[0]),
-            violation=float(violation[0]),
+            violation=float(np.atleast_2d(violation)[:, 0].sum()),
             out_of_bounds=self.out_of_bounds,
             generations=generations,
             x=np.asarray(x, dtype=float).ravel(),

@@ -54,6 +54,7 @@ from bench.layouts import Layout, paper_layout, tiled_layout
 from planner_service.planning.equal_step import FloatArray
 from planner_service.planning.firefly import FireflyOptimizer, Objective, OptimResult
 from planner_service.planning.rhc import RhcPlanner, build_problem, objective_for, settings_from
+from planner_service.runtime import tune_for_planning
 from swarm_common.scenario import PlannerParams, Scenario, load_scenario
 
 DEFAULT_SCENARIO = "config/scenario-paper.yaml"
@@ -194,7 +195,7 @@ def own_step(
     result = plan.result
     if result is None:
         raise RuntimeError(f"{layout.name}: nothing to plan at t = 0")
-    return OwnRun(seconds, cpu, result.cost, result.violation, result.evaluations)
+    return OwnRun(seconds, cpu, result.cost, result.total_violation, result.evaluations)
 
 
 def own_minimize(sub: Subproblem, params: PlannerParams, variant: str, seed: int) -> OwnRun:
@@ -204,7 +205,7 @@ def own_minimize(sub: Subproblem, params: PlannerParams, variant: str, seed: int
     started, cpu = time.perf_counter(), time.process_time()
     result: OptimResult = optimizer.minimize(sub.objective, sub.dimension, sub.bound, rng)
     seconds, cpu = time.perf_counter() - started, time.process_time() - cpu
-    return OwnRun(seconds, cpu, result.cost, result.violation, result.evaluations)
+    return OwnRun(seconds, cpu, result.cost, result.total_violation, result.evaluations)
 
 
 def summarise_runs(runs: Sequence[OwnRun], timed: str) -> Json:
@@ -340,7 +341,7 @@ def best_known_stage(sub: Subproblem, params: PlannerParams, config: BenchConfig
             sub.objective, sub.dimension, sub.bound, np.random.default_rng(1000 + seed)
         )
         method = f"ifa n={settings.population} it={settings.iterations} seed={1000 + seed}"
-        candidates.append(_candidate(method, r.cost, r.violation, r.x))
+        candidates.append(_candidate(method, r.cost, r.total_violation, r.x))
     pop, gens = config.best_de_population, config.best_de_generations
     de = peers.run_scipy_de(
         sub.objective, sub.dimension, sub.bound, pop * (gens + 1), 2000, pop, vectorized=True
@@ -566,6 +567,7 @@ def _all_runs(
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    tune_for_planning()
     parser = argparse.ArgumentParser(prog="python -m bench.planner", description=DESCRIPTION)
     parser.add_argument("--quick", action="store_true", help="fewer seeds and shorter long runs")
     parser.add_argument("--json", type=Path, help="also write the JSON document here")

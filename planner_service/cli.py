@@ -228,8 +228,10 @@ def _write_json(path: Path, data: Any) -> None:
 def _cmd_simulate(args: argparse.Namespace) -> int:
     # The offline runner flies the sim's world model; only these commands load it, never the
     # daemon.
+    from planner_service.runtime import tune_for_planning
     from planner_service.simulate import run_engagement
 
+    tune_for_planning()
     scenario = load_scenario(args.scenario)
     _check_writable(args.json, args.plot)
     if args.plot is not None:
@@ -284,7 +286,9 @@ def _progress_line(record: Any, strikes: int, uavs: int) -> None:
 
 def _cmd_convergence(args: argparse.Namespace) -> int:
     from planner_service.convergence import run_convergence
+    from planner_service.runtime import tune_for_planning
 
+    tune_for_planning()
     scenario: Scenario = load_scenario(args.scenario)
     _check_writable(args.json, args.plot)
     if args.plot is not None:

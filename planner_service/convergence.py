@@ -89,6 +89,6 @@ def run_convergence(
             r = plan.result
             progress(
                 f"{params.algorithm} seed {seed}/{seeds}: cost {r.cost:.4f}, "
-                f"violation {r.violation:.4f}, {r.evaluations} evaluations"
+                f"violation {r.total_violation:.4f}, {r.evaluations} evaluations"
             )
     return ConvergenceRun(params.algorithm, results)

@@ -86,6 +86,7 @@ class MissionResult:
     count: int
     partner_sysid: int
     partner_compid: int
+    items: tuple[MissionItem, ...] = ()  # accepted: the mission now held (home excluded)
 
 
 class MissionTarget(Protocol):
@@ -333,9 +334,10 @@ class MissionServer:
             self._ack(partner, f.result)
 
     def _report(self, accepted: bool, result: int, count: int, partner: Partner) -> None:
+        held = tuple(self.items[self.first_seq :]) if accepted else ()
         self._on_result(
             MissionResult(
-                accepted, mission_result_name(result), count, partner.sysid, partner.compid
+                accepted, mission_result_name(result), count, partner.sysid, partner.compid, held
             )
         )
 

@@ -4,11 +4,17 @@ Rules (DESIGN.md decisions 1 and 9): a strike when an own UAV has its live targe
 ``strike_range_km`` (the target then stops); an own UAV is lost inside a live enemy's
 ``enemy_missile_range_km``; the engagement ends when all strikes are done or a UAV is lost.
 
-Constraint checks, each counted as episodes (a UAV entering the violated state):
+Constraint checks on the flown tracks, each counted as episodes (a UAV entering the violated
+state, with when it began and its worst in ``episodes``):
 - threat: an own UAV within ``threat_radius_km`` of a live enemy that is not its target (eq. 5);
 - separation: two own UAVs closer than ``min_separation_km`` (eq. 6, at equal time);
-- yaw: a heading change above ``max_yaw_deg`` within any ``min_segment_km`` of track (eq. 1-2);
 - boundary: an own UAV outside the mission area (eq. 3).
+And on the plans (eq. 1-2 constrain the plan, and a vehicle turning at its limit cannot show a
+broken yaw limit on its track): every mission a vehicle accepts (``judge_mission``) counts as
+one ``yaw`` violation when a turn between consecutive mission items exceeds ``max_yaw_deg`` or
+a leg between items is shorter than ``min_segment_km``. The first leg, from wherever the vehicle
+was when the plan was made, and the turn at the first item are not in the mission: the planner
+judges those. A mission of one item (decision 8's lone O -> T) has neither.
 """
 
 from __future__ import annotations
@@ -21,7 +27,36 @@ from itertools import pairwise
 from sim.world import TICK_S, Event, World, wrap_pi
 
 VIOLATION_KINDS = ("threat", "separation", "yaw", "boundary")
-YAW_TOLERANCE_DEG = 1e-6
+YAW_TOLERANCE_DEG = 0.01  # mission items are degE7 (1 cm): their turns are good to ~1e-5 deg
+SEGMENT_TOLERANCE_KM = 1e-4
+
+
+@dataclass
+class Episode:
+    """One stretch of a broken constraint on the flown tracks (or one broken plan, for yaw)."""
+
+    kind: str  # threat | separation | boundary | yaw
+    ids: tuple[str, ...]  # the UAV(s), and the enemy for threat
+    t_start: float
+    t_end: float | None = None  # None while it lasts
+    worst: float = 0.0  # threat/separation: closest approach km; boundary: furthest out km;
+    # yaw: the largest turn (deg) of the plan, or its shortest leg (km) when that broke S_min
+
+
+def plan_breaks_limits(
+    items: list[tuple[float, float]], max_yaw_deg: float, min_segment_km: float
+) -> tuple[bool, float, float]:
+    """(broken, largest turn deg, shortest leg km) between consecutive mission items."""
+    turns, legs = [], []
+    for (x0, y0), (x1, y1) in pairwise(items):
+        legs.append(math.hypot(x1 - x0, y1 - y0))
+    for (x0, y0), (x1, y1), (x2, y2) in zip(items, items[1:], items[2:], strict=False):
+        a = math.atan2(y1 - y0, x1 - x0)
+        b = math.atan2(y2 - y1, x2 - x1)
+        turns.append(abs(math.degrees(wrap_pi(b - a))))
+    turn, leg = max(turns, default=0.0), min(legs, default=math.inf)
+    broken = turn > max_yaw_deg + YAW_TOLERANCE_DEG or leg < min_segment_km - SEGMENT_TOLERANCE_KM
+    return broken, turn, leg
 
 
 @dataclass
@@ -32,8 +67,10 @@ class Verdict:
     violations: dict[str, int]
     min_threat_distance_km: float
     min_separation_km: float
-    max_turn_deg: float
+    max_turn_deg: float  # flown, over any S_min of track (for reference: not a check)
     lost: list[str] = field(default_factory=list)
+    episodes: list[Episode] = field(default_factory=list)
+    plans_judged: int = 0
 
 
 class Referee:
@@ -48,7 +85,9 @@ class Referee:
         self.outcome = "running"
         self.end_time = 0.0
         self.violations = dict.fromkeys(VIOLATION_KINDS, 0)
-        self._in_violation: set[tuple[str, ...]] = set()
+        self.episodes: list[Episode] = []
+        self.plans_judged = 0
+        self._open: dict[tuple[str, ...], Episode] = {}
         self.min_threat_distance_km = math.inf
         self.min_separation_km = math.inf
         self.max_turn_deg = 0.0
@@ -92,12 +131,32 @@ class Referee:
         self.end_time = t
         events.append(Event(t, "end", "", {"outcome": outcome}))
 
-    def _flag(self, key: tuple[str, ...], violated: bool) -> None:
-        if violated and key not in self._in_violation:
+    def judge_mission(self, uav_id: str, items: list[tuple[float, float]]) -> bool:
+        """Eq. 1-2 on a mission the vehicle accepted (local km, home excluded); True if broken."""
+        self.plans_judged += 1
+        r = self.rules
+        broken, turn, leg = plan_breaks_limits(items, r.max_yaw_deg, r.min_segment_km)
+        if broken and not self.ended:
+            self.violations["yaw"] += 1
+            worst = turn if turn > r.max_yaw_deg + YAW_TOLERANCE_DEG else leg
+            t = self.world.t
+            self.episodes.append(Episode("yaw", (uav_id,), t, t, round(worst, 4)))
+        return broken
+
+    def _flag(self, key: tuple[str, ...], violated: bool, worst: float = 0.0) -> None:
+        """Open an episode when ``key`` becomes violated, follow its worst, close it after."""
+        episode = self._open.get(key)
+        if violated and episode is None:
             self.violations[key[0]] += 1
-            self._in_violation.add(key)
-        elif not violated:
-            self._in_violation.discard(key)
+            episode = self._open[key] = Episode(key[0], key[1:], round(self.world.t, 3))
+            episode.worst = worst
+            self.episodes.append(episode)
+        elif violated and episode is not None:
+            closer = key[0] in ("threat", "separation")
+            episode.worst = min(episode.worst, worst) if closer else max(episode.worst, worst)
+        elif not violated and episode is not None:
+            episode.t_end = round(self.world.t, 3)
+            del self._open[key]
 
     def _check_constraints(self) -> None:
         w, r = self.world, self.rules
@@ -107,18 +166,17 @@ class Referee:
                 if enemy.alive and enemy.id != uav.target:
                     d = uav.distance_to(enemy)
                     self.min_threat_distance_km = min(self.min_threat_distance_km, d)
-                    self._flag(("threat", uav.id, enemy.id), d < r.threat_radius_km)
-            outside = abs(uav.x_km) > half or abs(uav.y_km) > half
-            self._flag(("boundary", uav.id), outside)
+                    self._flag(("threat", uav.id, enemy.id), d < r.threat_radius_km, d)
+            out = max(abs(uav.x_km), abs(uav.y_km)) - half
+            self._flag(("boundary", uav.id), out > 0.0, out)
             self._headings[uav.id].append(uav.heading_rad)
             turn = abs(math.degrees(self._unwrapped_window(uav.id)))
             self.max_turn_deg = max(self.max_turn_deg, turn)
-            self._flag(("yaw", uav.id), turn > r.max_yaw_deg + YAW_TOLERANCE_DEG)
         for i, a in enumerate(w.own):
             for b in w.own[i + 1 :]:
                 d = a.distance_to(b)
                 self.min_separation_km = min(self.min_separation_km, d)
-                self._flag(("separation", a.id, b.id), d < r.min_separation_km)
+                self._flag(("separation", a.id, b.id), d < r.min_separation_km, d)
 
     def _unwrapped_window(self, uav_id: str) -> float:
         """Net heading change over the last S_min of track (turns add up, wiggles cancel)."""
@@ -135,4 +193,6 @@ class Referee:
             min_separation_km=self.min_separation_km,
             max_turn_deg=self.max_turn_deg,
             lost=list(self.lost),
+            episodes=list(self.episodes),
+            plans_judged=self.plans_judged,
         )

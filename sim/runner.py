@@ -175,6 +175,9 @@ class Sim:
             r.partner_compid,
             r.result,
         )
+        items = [self._by_id[uav_id].item_km(it) for it in r.items]
+        if r.accepted:
+            self.referee.judge_mission(uav_id, items)
         if self.truth is not None:
             self.truth.event(
                 self.world.t,
@@ -184,6 +187,7 @@ class Sim:
                 result=r.result,
                 partner_sysid=r.partner_sysid,
                 partner_compid=r.partner_compid,
+                items=[[round(x, 6), round(y, 6)] for x, y in items],
             )
 
     def _on_mode_change(self, uav_id: str, m: ModeChange) -> None:

@@ -3,7 +3,9 @@
 Records (issue 3): first ``scenario`` (the rules and who is who), then ``state`` at every world tick
 (10 per sim second: position and paper-convention heading of every aircraft), and ``event`` records
 (strike, lost, mission_accepted, mission_rejected, mode, end). An engagement is judged from this
-file, never from the planner's belief.
+file, never from the planner's belief. ``mission_accepted`` carries ``items``: the mission the
+vehicle now holds, [x_km, y_km] in the local frame (ArduPilot's home excluded), so that the plans
+are judged too (eq. 1-2).
 
 Every own UAV starts in its mission mode; a ``mode`` event marks each change after that:
 ``{"type":"event","t":..,"event":"mode","id":"UAV1","mode":"LOITER","mission":false,

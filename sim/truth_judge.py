@@ -6,7 +6,9 @@ or its own strike/end events: a strike when an own UAV is within ``strike_range_
 while that target is still flying; a UAV lost inside ``enemy_missile_range_km`` of an enemy
 still flying; the end when all strikes are done, a UAV is lost, or ``max_time_s`` is reached.
 Constraint violations are counted as episodes (entering the violated state), as the referee counts
-them: threat (eq. 5), separation (eq. 6), yaw over any S_min of track (eq. 1-2), boundary (eq. 3).
+them: threat (eq. 5), separation (eq. 6), boundary (eq. 3) on the flown tracks, and yaw on the
+plans: a ``mission_accepted`` whose items turn by more than ``max_yaw_deg`` between consecutive
+items, or have a leg shorter than ``min_segment_km`` (eq. 1-2), is one yaw violation.
 
 The sim's own events are read too, only to say whether judge and referee agree.
 """
@@ -23,7 +25,9 @@ from typing import Any
 
 VIOLATION_KINDS = ("threat", "separation", "yaw", "boundary")
 YAW_TOLERANCE_DEG = 0.01
-"""Truth headings are rounded to 1e-4 deg; a 25-tick window can gather 0.0025 deg of rounding."""
+"""Truth headings are rounded to 1e-4 deg; a 25-tick window can gather 0.0025 deg of rounding.
+Mission items are logged to 1e-6 km: their turns are good to well under this."""
+SEGMENT_TOLERANCE_KM = 1e-4
 
 
 @dataclass
@@ -36,6 +40,7 @@ class Judgement:
     min_threat_distance_km: float
     min_separation_km: float
     max_turn_deg: float
+    plans_judged: int = 0
     sim_outcome: str | None = None  # the referee's "end" event, for comparison
     sim_strike_time_s: dict[str, float] = field(default_factory=dict)
     tracks: dict[str, list[tuple[float, float, float]]] = field(default_factory=dict)
@@ -80,6 +85,7 @@ class TruthJudge:
         self.t = 0.0
         self.end_time = 0.0
         self.violations = dict.fromkeys(VIOLATION_KINDS, 0)
+        self.plans_judged = 0
         self._in_violation: set[tuple[str, ...]] = set()
         self.min_threat = math.inf
         self.min_sep = math.inf
@@ -132,6 +138,23 @@ class TruthJudge:
         elif not violated:
             self._in_violation.discard(key)
 
+    def plan(self, items: list[list[float]]) -> None:
+        """Eq. 1-2 on the items of an accepted mission (local km, home excluded)."""
+        if self.outcome != "running":
+            return
+        self.plans_judged += 1
+        s = self.s
+        legs = [math.hypot(b[0] - a[0], b[1] - a[1]) for a, b in pairwise(items)]
+        turns = [
+            abs(_wrap_deg(math.degrees(math.atan2(c[1] - b[1], c[0] - b[0])
+                                       - math.atan2(b[1] - a[1], b[0] - a[0]))))
+            for a, b, c in zip(items, items[1:], items[2:], strict=False)
+        ]  # fmt: skip
+        if max(turns, default=0.0) > s["max_yaw_deg"] + YAW_TOLERANCE_DEG or min(
+            legs, default=math.inf
+        ) < s["min_segment_km"] - SEGMENT_TOLERANCE_KM:
+            self.violations["yaw"] += 1
+
     def _constraints(self, st: _State) -> None:
         s = self.s
         half = s["area_half_width_km"]
@@ -147,7 +170,6 @@ class TruthJudge:
             hist.append(st.heading_deg[u])
             turn = abs(sum(_wrap_deg(b - a) for a, b in pairwise(hist)))
             self.max_turn = max(self.max_turn, turn)
-            self._flag(("yaw", u), turn > s["max_yaw_deg"] + YAW_TOLERANCE_DEG)
         for i, a in enumerate(self.own):
             for b in self.own[i + 1 :]:
                 d = _dist(st.pos[a], st.pos[b])
@@ -186,6 +208,8 @@ def judge_truth(path: str | Path) -> Judgement:
                     first = False
                 else:
                     judge.judge(st)
+            elif kind == "event" and rec.get("event") == "mission_accepted" and judge is not None:
+                judge.plan(rec.get("items", []))
             elif kind == "event" and rec.get("event") == "end":
                 sim_outcome = rec.get("outcome")
             elif kind == "event" and rec.get("event") == "strike":
@@ -201,6 +225,7 @@ def judge_truth(path: str | Path) -> Judgement:
         min_threat_distance_km=judge.min_threat,
         min_separation_km=judge.min_sep,
         max_turn_deg=judge.max_turn,
+        plans_judged=judge.plans_judged,
         sim_outcome=sim_outcome,
         sim_strike_time_s=sim_strikes,
         tracks=tracks,

@@ -149,7 +149,7 @@ class Vehicle:
     # --- MissionTarget ------------------------------------------------------------------------
 
     def fly(self, waypoints: Sequence[MissionItem], index: int, keep_active_leg: bool) -> None:
-        wps = [self._item_to_km(it) for it in waypoints]
+        wps = [self.item_km(it) for it in waypoints]
         uav = self.uav
         if keep_active_leg and uav.mission:
             if uav.current >= len(uav.mission):
@@ -165,7 +165,8 @@ class Vehicle:
         n = len(self.uav.mission)
         return -1 if n == 0 else min(self.uav.current, n - 1)
 
-    def _item_to_km(self, item: MissionItem) -> tuple[float, float]:
+    def item_km(self, item: MissionItem) -> tuple[float, float]:
+        """A mission item's position in the local frame (km)."""
         alt = item.z + self._origin.alt_m if item.frame in RELATIVE_ALT_FRAMES else item.z
         p = geo.to_local(geo.GeoPoint(from_deg_e7(item.x), from_deg_e7(item.y), alt), self._origin)
         return p.x_km, p.y_km

@@ -86,11 +86,16 @@ class PlannerParams:
     target_model: str = "intercept"  # "current" = the paper's T(t_k)
     max_lead_s: float = 120.0
     aim_margin_km: float = 1.0  # an intercept point is kept this far inside the area
-    threat_margin_km: float = 0.0  # planned clearance beyond threat_radius_km
+    # Planned clearance beyond the threat and missile radii and beyond d_min, for what the
+    # flown-path model leaves out (docs/performance.md "Tracking error").
+    threat_margin_km: float = 0.1
+    separation_margin_km: float = 0.1
+    # For this many seconds of each plan the UAV must stay beyond an enemy's missile range of
+    # wherever that enemy could be if it turned toward it now (planning/terms.escape_term).
+    escape_s: float = 4.0
     hold_when_done: bool = True  # a UAV whose strike is done is planned to a holding point
     holding_radius_km: float = 5.0
     holding_margin_km: float = 2.0  # holding points are kept this far inside the area
-    constrain_initial_turn: bool = True
     warm_start: bool = True
     precision: str = "float32"  # of the cost's hot path; float64 for reference runs
 
@@ -268,11 +273,14 @@ def _read_planner(f: Fields) -> PlannerParams:
         target_model=f.string("target_model", d.target_model, choices=TARGET_MODELS),
         max_lead_s=f.number("max_lead_s", d.max_lead_s, lo=0.0),
         aim_margin_km=f.number("aim_margin_km", d.aim_margin_km, lo=0.0),
-        threat_margin_km=f.number("threat_margin_km", d.threat_margin_km, lo=0.0),
+        threat_margin_km=f.number("threat_margin_km", d.threat_margin_km, lo=0.0, hi=10.0),
+        separation_margin_km=f.number(
+            "separation_margin_km", d.separation_margin_km, lo=0.0, hi=10.0
+        ),
+        escape_s=f.number("escape_s", d.escape_s, lo=0.0, hi=60.0),
         hold_when_done=f.boolean("hold_when_done", d.hold_when_done),
         holding_radius_km=f.number("holding_radius_km", d.holding_radius_km, lo=0.0, lo_open=True),
         holding_margin_km=f.number("holding_margin_km", d.holding_margin_km, lo=0.0),
-        constrain_initial_turn=f.boolean("constrain_initial_turn", d.constrain_initial_turn),
         warm_start=f.boolean("warm_start", d.warm_start),
         precision=f.string("precision", d.precision, choices=PRECISIONS),
     )

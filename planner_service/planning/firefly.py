@@ -8,8 +8,9 @@ normalised, r_ij = |u_i - u_j| / sqrt(D) in [0, 2], because on raw km (random fi
 apart in D = 16) exp(-γ r²) underflows and attraction vanishes. With γ = 1 (Table 2) β then
 spans [e^-4, 1], which is what the paper's γ = 1 needs to mean anything.
 
-Brightness. Candidates are ranked by (violation, cost) (Deb's rules; DESIGN.md decision 3) and
-a firefly's own brightness is I_i0 = 1 - rank_i / n. A flat "∞" for every infeasible plan would
+Brightness. Candidates are ranked by their violations, tier by tier (most severe first), then
+by cost (Deb's rules; DESIGN.md decision 3), and a firefly's own brightness is
+I_i0 = 1 - rank_i / n. A flat "∞" for every infeasible plan would
 make a wholly infeasible swarm equally dark everywhere, so it would never move; ranking grades
 violation and needs no scale for the cost.
 
@@ -40,18 +41,16 @@ ever seen is returned.
 
 from __future__ import annotations
 
-import functools
 from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from threadpoolctl import ThreadpoolController
 
 from planner_service.planning.equal_step import FloatArray
-from planner_service.planning.heap import retain_freed_memory
 
 Objective = Callable[[FloatArray], tuple[FloatArray, FloatArray]]
-"""Maps positions (n, D) in km to (cost, violation), each (n,)."""
+"""Maps positions (n, D) in km to (cost (n,), violation (tiers, n) or (n,)): tiers are compared
+in order, the first most severe; 0 everywhere is feasible."""
 
 VARIANTS = ("fa", "ifa")
 
@@ -79,20 +78,28 @@ class FireflySettings:
 class OptimResult:
     x: FloatArray  # (D,) best position, km
     cost: float
-    violation: float
+    violation: FloatArray  # (tiers,) of the best plan, most severe first
     evaluations: int
     history_cost: FloatArray  # (iterations + 1,) best-so-far cost after each iteration
-    history_violation: FloatArray
+    history_violation: FloatArray  # total over the tiers
     reinitialised: int  # fireflies re-drawn by the subgroup rule, over the run
 
     @property
     def feasible(self) -> bool:
-        return self.violation == 0.0
+        return not bool(np.any(self.violation))
+
+    @property
+    def total_violation(self) -> float:
+        return float(np.sum(self.violation))
 
 
-def _better(cost_a: float, viol_a: float, cost_b: float, viol_b: float) -> bool:
-    """Deb's order: smaller violation first, then smaller cost."""
-    return (viol_a, cost_a) < (viol_b, cost_b)
+def _key(cost: FloatArray, violation: FloatArray, i: int) -> tuple[float, ...]:
+    """Candidate i's rank key: its violations tier by tier, then its cost."""
+    return (*violation[:, i].tolist(), cost.item(i))
+
+
+def _tiers(violation: FloatArray) -> FloatArray:
+    return violation if violation.ndim == 2 else violation[None]
 
 
 def brightness(order: np.ndarray) -> FloatArray:
@@ -104,8 +111,9 @@ def brightness(order: np.ndarray) -> FloatArray:
 
 
 def deb_order(cost: FloatArray, violation: FloatArray) -> np.ndarray:
-    """Indices best first: smaller violation first, then smaller cost (Deb's rules)."""
-    return np.lexsort((cost, violation))
+    """Indices best first: smaller violation tier by tier (violation (tiers, n) or (n,)), then
+    smaller cost (Deb's rules)."""
+    return np.lexsort((cost, *_tiers(violation)[::-1]))
 
 
 def normalised_sq_distances(u: FloatArray) -> FloatArray:
@@ -149,12 +157,6 @@ def crowded_subgroups(sq_dist: FloatArray, d_near: float, fraction: float) -> np
     return crowded | (crowded.astype(np.float32) @ adjacent > 0.0)
 
 
-@functools.cache
-def _threadpools() -> ThreadpoolController:
-    """Found once per process: looking the libraries up costs 0.3 ms, 1 % of a cycle."""
-    return ThreadpoolController()
-
-
 class FireflyOptimizer:
     """FA or improved FA on a box [-bound, bound]^D, minimising under Deb's order."""
 
@@ -169,33 +171,22 @@ class FireflyOptimizer:
         rng: np.random.Generator,
         initial: FloatArray | None = None,
     ) -> OptimResult:
-        """Run t_max iterations. ``initial`` (k, D) km seeds the first k fireflies."""
-        # One BLAS thread: the products here are small, and a second OpenBLAS thread only
-        # fights the main one for the core (N = 16: 1.4 s a cycle with it, 0.4 s without).
-        retain_freed_memory()
-        with _threadpools().limit(limits=1, user_api="blas"):
-            return self._minimize(objective, dimension, bound, rng, initial)
+        """Run t_max iterations. ``initial`` (k, D) km seeds the first k fireflies.
 
-    def _minimize(
-        self,
-        objective: Objective,
-        dimension: int,
-        bound: float,
-        rng: np.random.Generator,
-        initial: FloatArray | None,
-    ) -> OptimResult:
+        Process-wide settings that make this fast (one BLAS thread, glibc keeping freed heap
+        pages: ``planner_service.runtime``) are the process entry points' to make, not this."""
         s = self.settings
         n, d = s.population, dimension
         u = rng.uniform(-1.0, 1.0, size=(n, d))
         if initial is not None and len(initial):
             seeds = np.clip(np.asarray(initial, dtype=float)[:n] / bound, -1.0, 1.0)
             u[: len(seeds)] = seeds
-        cost, viol = objective(u * bound)
+        cost, viol = self._evaluate(objective, u * bound)
         evaluations = n
         order = deb_order(cost, viol)
         best = int(order[0])
-        best_u, best_cost, best_viol = u[best].copy(), float(cost[best]), float(viol[best])
-        hist_c, hist_v = [best_cost], [best_viol]
+        best_u, best_key = u[best].copy(), _key(cost, viol, best)
+        hist_c, hist_v = [best_key[-1]], [sum(best_key[:-1])]
         d_near_unit = s.d_near / 1000.0  # r_ij is already relative to the bound
         reinitialised = 0
         row_start = np.arange(n) * n  # flat index of each row of an (n, n) matrix
@@ -248,25 +239,30 @@ class FireflyOptimizer:
             if count:
                 new_u[redraw] = rng.uniform(-1.0, 1.0, size=(count, d))
                 reinitialised += count
-            new_cost, new_viol = objective(new_u * bound)
+            new_cost, new_viol = self._evaluate(objective, new_u * bound)
             evaluations += n
             # The elite keeps its place unless its own trial move is better (elitism).
-            trial = new_cost.item(elite), new_viol.item(elite)
-            if not _better(*trial, cost.item(elite), viol.item(elite)):
-                new_u[elite], new_cost[elite], new_viol[elite] = u[elite], cost[elite], viol[elite]
+            if not _key(new_cost, new_viol, elite) < _key(cost, viol, elite):
+                new_u[elite], new_cost[elite] = u[elite], cost[elite]
+                new_viol[:, elite] = viol[:, elite]
             u, cost, viol = new_u, new_cost, new_viol
             order = deb_order(cost, viol)
             i = int(order[0])
-            if _better(cost.item(i), viol.item(i), best_cost, best_viol):
-                best_u, best_cost, best_viol = u[i].copy(), cost.item(i), viol.item(i)
-            hist_c.append(best_cost)
-            hist_v.append(best_viol)
+            if _key(cost, viol, i) < best_key:
+                best_u, best_key = u[i].copy(), _key(cost, viol, i)
+            hist_c.append(best_key[-1])
+            hist_v.append(sum(best_key[:-1]))
         return OptimResult(
             x=best_u * bound,
-            cost=best_cost,
-            violation=best_viol,
+            cost=best_key[-1],
+            violation=np.array(best_key[:-1]),
             evaluations=evaluations,
             history_cost=np.array(hist_c),
             history_violation=np.array(hist_v),
             reinitialised=reinitialised,
         )
+
+    @staticmethod
+    def _evaluate(objective: Objective, x: FloatArray) -> tuple[FloatArray, FloatArray]:
+        cost, violation = objective(x)
+        return cost, _tiers(np.asarray(violation))

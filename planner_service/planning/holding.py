@@ -3,11 +3,11 @@
 Flying straight on after its strike takes a UAV out of the area, and flying home takes it
 across enemies that are still fighting. Instead it is planned toward the best of K points on a
 circle of radius L around it that lie ``margin`` inside the area, preferring those no more than
-90 deg off its heading (a U-turn takes 15 s at 12 deg/s): the one whose straight leg keeps the
-largest closest approach to every live enemy flying on at constant velocity. Since the point is
-always L ahead and never on the area's edge, a UAV nearing the edge finds no point ahead and
-turns back in good time, flying a racetrack inside the area. The path there is then optimised
-under the same constraints as every other.
+60 deg off its heading, then 90 deg (a U-turn takes 15 s at 12 deg/s): the one whose straight
+leg keeps the largest closest approach to every live enemy flying on at constant velocity.
+Since the point is always L ahead and never on the area's edge, a UAV nearing the edge finds
+no point ahead and turns back in good time, flying a racetrack inside the area. The path there
+is then optimised under the same constraints as every other.
 """
 
 from __future__ import annotations
@@ -18,6 +18,10 @@ from collections.abc import Sequence
 from planner_service.planning.snapshot import EnemyState
 
 DIRECTIONS = 16
+AHEAD_RAD = math.radians(60.0)
+"""Points this far off the heading come first: a path there can spread its turn over the
+waypoints within eq. 1's 30 deg each (about 2 x 60 / (m + 1) = 24 deg for m = 4), and the
+vehicle can fly it (the arc's radius, L / (2 sin 60 deg), is 2.9 km for L = 5 km)."""
 
 
 def holding_point(
@@ -32,8 +36,9 @@ def holding_point(
     live = [e for e in enemies if e.alive]
     around = [_candidate(position, radius_km, k) for k in range(DIRECTIONS)]
     inside = [c for c in around if max(abs(c[0]), abs(c[1])) <= half_width_km]
-    ahead = [c for c in inside if _off_heading(position, c, heading_rad) <= math.pi / 2]
-    pool = ahead or inside or [_clamp(c, half_width_km) for c in around]
+    ahead = [c for c in inside if _off_heading(position, c, heading_rad) <= AHEAD_RAD]
+    abeam = [c for c in inside if _off_heading(position, c, heading_rad) <= math.pi / 2]
+    pool = ahead or abeam or inside or [_clamp(c, half_width_km) for c in around]
     best, best_clearance = position, -math.inf
     for point in pool:
         clearance = min((_leg_cpa(position, point, speed_kmps, e) for e in live), default=math.inf)

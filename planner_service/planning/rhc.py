@@ -15,18 +15,15 @@ keep their separation from them (they fly straight on, as far as we know).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from planner_service.planning.cost import (
-    Evaluation,
-    FixedTrack,
-    HorizonProblem,
-    Limits,
     PlanBreakdown,
     breakdown,
     evaluate,
+    model_of,
 )
 from planner_service.planning.equal_step import EqualStepFrame, FloatArray
 from planner_service.planning.firefly import (
@@ -35,19 +32,33 @@ from planner_service.planning.firefly import (
     Objective,
     OptimResult,
 )
+from planner_service.planning.flight import U_USED, FlownPath, flown_paths
 from planner_service.planning.holding import holding_point
 from planner_service.planning.intercept import aim_point
-from planner_service.planning.snapshot import OwnState, Snapshot
-from swarm_common.scenario import PlannerParams, Rules
+from planner_service.planning.problem import (
+    TIER_CRITICAL,
+    TIER_THREAT,
+    Discs,
+    FixedTrack,
+    HorizonProblem,
+    Limits,
+)
+from planner_service.planning.snapshot import EnemyState, OwnState, Snapshot
+from swarm_common.scenario import PlannerParams, Rules, default_turn_rate_dps
 
 FIXED_TRACK_KM = 20.0
-"""How far ahead a done or silent UAV is assumed to fly straight on."""
+"""How far ahead an aircraft we do not plan for is assumed to fly straight on."""
+POLISH_POPULATION = 30
+POLISH_ITERATIONS = 20
+"""Budget of each UAV's search when the swarm's plan is infeasible (``RhcPlanner._polish``)."""
 
 
 @dataclass(frozen=True)
 class UavPlan:
     id: str
     waypoints: tuple[tuple[float, float], ...]  # P_1..P_mv, T in km
+    flight: FlownPath | None = None  # how the vehicle is modelled to fly it
+    holding: bool = False  # held off its target this cycle (its approach is blocked)
 
 
 @dataclass(frozen=True)
@@ -63,9 +74,13 @@ class CyclePlan:
 
 
 def is_done(uav: OwnState, snapshot: Snapshot, rules: Rules) -> bool:
+    """Its strike is done: known done, its target struck, or its target within strike range on
+    fresh tracks of both (a track flown on without reports is no evidence of anything)."""
     target = snapshot.enemy(uav.target)
-    if uav.done or target is None or not target.alive:
+    if uav.done or (target is not None and not target.alive):
         return True
+    if target is None or not target.fresh or not uav.heard:
+        return False
     return math.hypot(target.x_km - uav.x_km, target.y_km - uav.y_km) <= rules.strike_range_km
 
 
@@ -83,6 +98,10 @@ def settings_from(params: PlannerParams, variant: str | None = None) -> FireflyS
     )
 
 
+def turn_radius_km(speed_kmps: float, turn_rate_dps: float) -> float:
+    return speed_kmps / math.radians(turn_rate_dps)
+
+
 def build_problem(
     snapshot: Snapshot,
     planned: list[OwnState],
@@ -90,44 +109,104 @@ def build_problem(
     params: PlannerParams,
     speed_kmps: float,
     area_half_width_km: float,
+    turn_rate_dps: float | None = None,
+    holding: frozenset[str] = frozenset(),
 ) -> HorizonProblem:
-    """Pose the cycle's subproblem for the UAVs in ``planned``."""
+    """Pose the cycle's subproblem for the UAVs in ``planned``; those in ``holding`` are held
+    off their targets (planned to a holding point) this cycle."""
+    rate = turn_rate_dps or default_turn_rate_dps(rules, speed_kmps * 1000.0)
     origin = np.array([[u.x_km, u.y_km] for u in planned])
     target = np.array(
-        [aim_for(u, snapshot, rules, params, speed_kmps, area_half_width_km) for u in planned]
+        [
+            aim_for(u, snapshot, rules, params, speed_kmps, area_half_width_km, u.id in holding)
+            for u in planned
+        ]
     )
     frame = EqualStepFrame.build(origin, target, params.waypoints, rules.min_segment_km)
-    live = [e for e in snapshot.enemies if e.alive]
-    threat_pos = np.array([[e.x_km, e.y_km] for e in live]).reshape(-1, 2)
-    if params.threat_model == "constant_velocity":
-        threat_vel = np.array([[e.vx_kmps, e.vy_kmps] for e in live]).reshape(-1, 2)
-    else:
-        threat_vel = np.zeros_like(threat_pos)
-    mask = np.array([[e.id != u.target for e in live] for u in planned], dtype=bool)
-    fixed = tuple(_fixed_track(u) for u in snapshot.own if u not in planned)
+    others = [u for u in snapshot.own if u not in planned]
     return HorizonProblem(
         frame=frame,
         heading_rad=np.array([u.heading_rad for u in planned]),
-        threat_pos=threat_pos,
-        threat_vel=threat_vel,
-        threat_radius_km=np.full(len(live), rules.threat_radius_km + params.threat_margin_km),
-        threat_mask=mask.reshape(len(planned), len(live)),
+        discs=_discs(snapshot, planned, others, rules, params, speed_kmps),
         limits=Limits(
             max_yaw_rad=math.radians(rules.max_yaw_deg),
             min_segment_km=rules.min_segment_km,
-            min_separation_km=rules.min_separation_km,
+            min_separation_km=rules.min_separation_km + params.separation_margin_km,
             area_half_width_km=area_half_width_km,
+            turn_radius_km=turn_radius_km(speed_kmps, rate),
         ),
         speed_kmps=speed_kmps,
         weights=params.weights,
         separation=params.separation,
         lookahead_s=params.lookahead_s,
         threat_lookahead_s=params.threat_lookahead_s,
-        constrain_initial_turn=params.constrain_initial_turn,
         offset_bound_km=params.offset_bound_km,
-        fixed=fixed,
+        escape_s=params.escape_s,
+        fixed=tuple(_fixed_track(u) for u in others if u.loiter is None),
         precision=params.precision,
+        strike_target=np.array(
+            [_strike_target(u, snapshot, rules, u.id in holding) for u in planned]
+        ),
     )
+
+
+def _holds(uav: OwnState, snapshot: Snapshot, rules: Rules, hold: bool = False) -> bool:
+    """It flies to a holding point this cycle: done, held off, or its target not tracked."""
+    target = snapshot.enemy(uav.target)
+    return hold or is_done(uav, snapshot, rules) or target is None or target.track == "lost"
+
+
+def _strike_target(
+    uav: OwnState, snapshot: Snapshot, rules: Rules, hold: bool = False
+) -> tuple[float, ...]:
+    """(x, y, vx, vy, strike range) of the target a hunting UAV's path is judged up to; zeros
+    for a UAV flying to a holding point (its path is judged to the end)."""
+    target = snapshot.enemy(uav.target)
+    if target is None or _holds(uav, snapshot, rules, hold):
+        return (0.0, 0.0, 0.0, 0.0, 0.0)
+    return (target.x_km, target.y_km, target.vx_kmps, target.vy_kmps, rules.strike_range_km)
+
+
+def _discs(
+    snapshot: Snapshot,
+    planned: list[OwnState],
+    others: list[OwnState],
+    rules: Rules,
+    params: PlannerParams,
+    speed_kmps: float,
+) -> Discs:
+    """Live enemies (every one a threat to all but its hunter, radii grown by how far it may
+    be from its track) and the loiter circles of aircraft held by the operator."""
+    live = [e for e in snapshot.enemies if e.alive]
+    loitering = [u.loiter for u in others if u.loiter is not None]
+    vel = [_threat_velocity(e, params) for e in live]
+    grown = np.array([e.uncertainty_km for e in live])
+    n_live, n_loiter = len(live), len(loitering)
+    keepout = rules.min_separation_km + params.separation_margin_km
+    mask = np.array(
+        [[e.id != u.target for e in live] + [True] * n_loiter for u in planned], dtype=bool
+    )
+    return Discs(
+        pos=np.array([[e.x_km, e.y_km] for e in live] + [[c.x_km, c.y_km] for c in loitering])
+        .reshape(-1, 2),
+        vel=np.array([*vel, *[(0.0, 0.0)] * n_loiter]).reshape(-1, 2),
+        missile_km=np.concatenate(
+            [rules.enemy_missile_range_km + params.threat_margin_km + grown, np.zeros(n_loiter)]
+        ),
+        keepout_km=np.concatenate(
+            [np.zeros(n_live), [c.radius_km + keepout for c in loitering]]
+        ),
+        threat_km=np.concatenate(
+            [rules.threat_radius_km + params.threat_margin_km + grown, np.zeros(n_loiter)]
+        ),
+        mask=mask.reshape(len(planned), n_live + n_loiter),
+    )
+
+
+def _threat_velocity(e: EnemyState, params: PlannerParams) -> tuple[float, float]:
+    if params.threat_model == "constant_velocity" and e.track != "lost":
+        return (e.vx_kmps, e.vy_kmps)
+    return (0.0, 0.0)
 
 
 def aim_for(
@@ -137,9 +216,13 @@ def aim_for(
     params: PlannerParams,
     speed_kmps: float,
     area_half_width_km: float,
+    hold: bool = False,
 ) -> tuple[float, float]:
-    """The path's end point T for this UAV: its target now, or the intercept point."""
-    if is_done(uav, snapshot, rules):
+    """The path's end point T for this UAV: its target now, or the intercept point; a holding
+    point once its strike is done, while its target is not tracked (never heard, or lost), or
+    when ``hold`` (its approach is blocked this cycle)."""
+    target = snapshot.enemy(uav.target)
+    if target is None or _holds(uav, snapshot, rules, hold):
         return holding_point(
             (uav.x_km, uav.y_km),
             uav.heading_rad,
@@ -148,9 +231,6 @@ def aim_for(
             params.holding_radius_km,
             area_half_width_km - params.holding_margin_km,
         )
-    target = snapshot.enemy(uav.target)
-    if target is None:
-        raise ValueError(f"{uav.id}: target {uav.target!r} is not in the snapshot")
     if params.target_model == "current":
         return (target.x_km, target.y_km)
     return aim_point(
@@ -166,7 +246,7 @@ def aim_for(
 
 
 def _fixed_track(u: OwnState) -> FixedTrack:
-    """A UAV not planned this cycle: its predicted path when known, else straight on."""
+    """An aircraft not planned this cycle: its predicted path when known, else straight on."""
     path = u.predicted_path
     if path is not None and len(path) >= 2:
         return FixedTrack(x=np.array([p[0] for p in path]), y=np.array([p[1] for p in path]))
@@ -186,14 +266,24 @@ def objective_for(problem: HorizonProblem) -> tuple[int, Objective]:
     n_uavs, m = problem.frame.n_uavs, problem.frame.m
 
     def objective(x: FloatArray) -> tuple[FloatArray, FloatArray]:
-        ev: Evaluation = evaluate(problem, x.reshape(-1, n_uavs, m))
+        ev = evaluate(problem, x.reshape(-1, n_uavs, m))
         return ev.cost, ev.violation
 
     return n_uavs * m, objective
 
 
 class RhcPlanner:
-    """Keeps what one cycle hands the next (the previous plans, for warm starts)."""
+    """Keeps what one cycle hands the next (the previous plans, for warm starts).
+
+    Each cycle first plans every UAV still hunting toward its target. A hunting UAV whose own
+    path cannot keep out of missile ranges and threat radii on the way to its strike (another
+    enemy stands between it and its target, or next to it) is then planned toward a holding
+    point instead, with the rest of the swarm planned again around it, and that plan is taken
+    when its violations are smaller, tier by tier: the paper's path always ends on the target,
+    so without this a UAV whose approach is blocked pushes on into the blocking enemy. It takes
+    the hunt up again as soon as a clear approach exists (the hunting plan is posed every
+    cycle).
+    """
 
     def __init__(
         self,
@@ -203,17 +293,24 @@ class RhcPlanner:
         area_half_width_km: float,
         seed: int,
         variant: str | None = None,
+        turn_rate_dps: float | None = None,
     ) -> None:
         self.rules = rules
         self.params = params
         self.speed_kmps = speed_mps / 1000.0
         self.area_half_width_km = area_half_width_km
+        self.turn_rate_dps = turn_rate_dps or default_turn_rate_dps(rules, speed_mps)
         self.optimizer = FireflyOptimizer(settings_from(params, variant))
+        self.polisher = FireflyOptimizer(
+            replace(settings_from(params, variant), population=POLISH_POPULATION,
+                    iterations=POLISH_ITERATIONS)
+        )  # fmt: skip
         self.rng = np.random.default_rng(seed)
-        self._previous: dict[str, FloatArray] = {}
+        # (id, holding) -> the path last planned for it: the next cycle's warm start.
+        self.warm_start: dict[tuple[str, bool], FloatArray] = {}
 
     def planned_uavs(self, snapshot: Snapshot) -> list[OwnState]:
-        return [u for u in snapshot.own if u.heard and self._needs_plan(u, snapshot)]
+        return [u for u in snapshot.own if u.commanded and self._needs_plan(u, snapshot)]
 
     def _needs_plan(self, uav: OwnState, snapshot: Snapshot) -> bool:
         return self.params.hold_when_done or not is_done(uav, snapshot, self.rules)
@@ -225,38 +322,175 @@ class RhcPlanner:
         planned = self.planned_uavs(snapshot)
         if not planned:
             return CyclePlan(snapshot.t_s, (), None, None)
+        hunt = self._solve(snapshot, planned, frozenset())
+        blocked = frozenset(u.id for v, u in enumerate(planned) if self._blocked(hunt, v))
+        if not blocked:
+            return self._commit(snapshot, planned, hunt, frozenset())
+        hold = self._solve(snapshot, planned, blocked)
+        if tuple(hold[1].violation) < tuple(hunt[1].violation):
+            return self._commit(snapshot, planned, hold, blocked)
+        return self._commit(snapshot, planned, hunt, frozenset())
+
+    def _solve(
+        self, snapshot: Snapshot, planned: list[OwnState], holding: frozenset[str]
+    ) -> tuple[HorizonProblem, OptimResult]:
         problem = build_problem(
-            snapshot, planned, self.rules, self.params, self.speed_kmps, self.area_half_width_km
+            snapshot,
+            planned,
+            self.rules,
+            self.params,
+            self.speed_kmps,
+            self.area_half_width_km,
+            self.turn_rate_dps,
+            holding,
         )
         dim, objective = objective_for(problem)
+        seeds = self._seeds(problem, planned, holding)
         result = self.optimizer.minimize(
-            objective,
-            dim,
-            problem.offset_bound_km,
-            self.rng,
-            initial=self._seeds(problem, planned),
+            objective, dim, problem.offset_bound_km, self.rng, initial=seeds
         )
+        if not result.feasible and problem.n_uavs > 1:
+            result = self._polish(problem, result, seeds)
+        return problem, result
+
+    def _polish(
+        self, problem: HorizonProblem, result: OptimResult, seeds: FloatArray | None
+    ) -> OptimResult:
+        """UAV by UAV, the best plan's block of offsets optimised again with the others held.
+
+        Candidates that break a constraint are ranked by their violations tier by tier over the
+        whole swarm, so when one UAV cannot avoid a threat, selection in the joint search is all
+        about that threat and the other UAVs' turns drift: a short search over each UAV's own
+        offsets, the others fixed, ranks by what that UAV changes."""
+        n_uavs, m = problem.n_uavs, problem.frame.m
+        best = result.x.copy()
+        evaluations = result.evaluations
+        for v in range(n_uavs):
+            block = slice(v * m, (v + 1) * m)
+
+            def objective(x: FloatArray, block: slice = block) -> tuple[FloatArray, FloatArray]:
+                full = np.repeat(best[None], x.shape[0], axis=0)
+                full[:, block] = x
+                ev = evaluate(problem, full.reshape(-1, n_uavs, m))
+                return ev.cost, ev.violation
+
+            starts = [best[block]]
+            if seeds is not None:
+                starts += [s[block] for s in seeds]
+            polished = self.polisher.minimize(
+                objective, m, problem.offset_bound_km, self.rng, initial=np.stack(starts)
+            )
+            evaluations += polished.evaluations
+            best[block] = polished.x
+        final = evaluate(problem, best.reshape(1, n_uavs, m))
+        return replace(
+            result,
+            x=best,
+            cost=float(final.cost[0]),
+            violation=final.violation[:, 0].astype(float),
+            evaluations=evaluations,
+        )
+
+    def _blocked(self, solved: tuple[HorizonProblem, OptimResult], v: int) -> bool:
+        """UAV v hunts, and its own path (alone) enters a missile range or threat radius."""
+        problem, result = solved
+        if problem.strike_target is None or problem.strike_target[v, 4] <= 0.0:
+            return False
+        if not result.violation[TIER_CRITICAL] and not result.violation[TIER_THREAT]:
+            return False
+        offsets = result.x.reshape(problem.n_uavs, problem.frame.m)
+        alone = breakdown(_solo(problem, v), offsets[v : v + 1]).violations
+        return alone["missile"] > 0.0 or alone["threat"] > 0.0
+
+    def _commit(
+        self,
+        snapshot: Snapshot,
+        planned: list[OwnState],
+        solved: tuple[HorizonProblem, OptimResult],
+        holding: frozenset[str],
+    ) -> CyclePlan:
+        problem, result = solved
         offsets = result.x.reshape(problem.frame.n_uavs, problem.frame.m)
         points = problem.frame.decode(offsets)
         px, py = points[..., 0], points[..., 1]
+        model = model_of(problem)
+        flights = flown_paths(offsets, model.uav, model.stations, model.k)
         plans = []
         for v, uav in enumerate(planned):
             used = int(problem.frame.waypoints_used[v])
             keep = [*range(1, used + 1), px.shape[-1] - 1]
             waypoints = tuple((float(px[v, i]), float(py[v, i])) for i in keep)
-            plans.append(UavPlan(uav.id, waypoints))
-            self._previous[uav.id] = np.column_stack([px[v], py[v]])
+            plans.append(UavPlan(uav.id, waypoints, flights[v], uav.id in holding))
+            self.warm_start[(uav.id, uav.id in holding)] = np.column_stack([px[v], py[v]])
         return CyclePlan(snapshot.t_s, tuple(plans), result, breakdown(problem, offsets))
 
-    def _seeds(self, problem: HorizonProblem, planned: list[OwnState]) -> FloatArray | None:
-        """Warm start (decision 11): last cycle's plans re-projected, and the straight paths."""
+    def _seeds(
+        self, problem: HorizonProblem, planned: list[OwnState], holding: frozenset[str]
+    ) -> FloatArray | None:
+        """Warm start (decision 11): last cycle's plans re-projected, the arcs from the heading
+        to T, the paths each vehicle flies by turning straight for its T, and the straight
+        paths."""
         if not self.params.warm_start:
             return None
         frame = problem.frame
-        straight = np.zeros(frame.n_uavs * frame.m)
-        if not all(u.id in self._previous for u in planned):
-            return straight[None]
-        previous = np.concatenate(
-            [frame.project_path(v, self._previous[u.id]) for v, u in enumerate(planned)]
-        )
-        return np.stack([previous, straight])
+        seeds = [_tangent_arc(problem), _turn_first(problem), np.zeros(frame.n_uavs * frame.m)]
+        previous = [self.warm_start.get((u.id, u.id in holding)) for u in planned]
+        if all(p is not None for p in previous):
+            seeds.insert(0, np.concatenate(
+                [frame.project_path(v, p) for v, p in enumerate(previous) if p is not None]
+            ))  # fmt: skip
+        return np.stack(seeds)
+
+
+def _solo(problem: HorizonProblem, v: int) -> HorizonProblem:
+    """UAV v's part of the problem alone: its frame row, heading, discs and strike target."""
+    f = problem.frame
+    rows = slice(v, v + 1)
+    frame = EqualStepFrame(
+        f.origin[rows], f.target[rows], f.cos[rows], f.sin[rows], f.along[rows], f.active[rows]
+    )
+    d = problem.discs
+    discs = Discs(d.pos, d.vel, d.missile_km, d.keepout_km, d.threat_km, d.mask[rows])
+    strike = None if problem.strike_target is None else problem.strike_target[rows]
+    return replace(problem, frame=frame, heading_rad=problem.heading_rad[rows], discs=discs,
+                   fixed=(), strike_target=strike, cache={})  # fmt: skip
+
+
+def _turn_first(problem: HorizonProblem) -> FloatArray:
+    """Offsets that put every UAV's waypoints on the path it flies by turning at once for its
+    T and flying straight there (a CS path): the flyable plan nearest to its heading."""
+    model = model_of(problem)
+    direct = model.uav.copy()
+    direct[U_USED] = 0  # no waypoints: one leg, O -> T
+    m = problem.frame.m
+    flights = flown_paths(np.zeros((problem.n_uavs, m)), direct, model.stations, model.k)
+    out = []
+    for v, f in enumerate(flights):
+        total = f.durations[0] + f.durations[1]
+        path = np.array([f.position_at(t) for t in np.linspace(0.0, total, 24)])
+        out.append(problem.frame.project_path(v, path))
+    return np.concatenate(out)
+
+
+def _tangent_arc(problem: HorizonProblem) -> FloatArray:
+    """Offsets on the circle through O and T tangent to the current heading: the turn spread
+    evenly over the waypoints (about 2α / (m + 1) at each, α between the heading and OT), and
+    flyable whenever its radius |OT| / (2 sin α) is at least the turn radius. Straight for a
+    UAV whose T is behind it (the arc would pass 180 deg)."""
+    f = problem.frame
+    out = np.zeros((f.n_uavs, f.m))
+    for v in range(f.n_uavs):
+        d = f.target[v] - f.origin[v]
+        h = np.array([math.cos(problem.heading_rad[v]), math.sin(problem.heading_rad[v])])
+        cross, dot = h[0] * d[1] - h[1] * d[0], float(h @ d)
+        length = float(np.hypot(*d))
+        if dot <= 0.0 or abs(cross) < 1e-6 * length:
+            continue
+        radius = length * length / (2.0 * abs(cross))
+        centre = f.origin[v] + radius * math.copysign(1.0, cross) * np.array([-h[1], h[0]])
+        start = math.atan2(*(f.origin[v] - centre)[::-1])
+        sweep = 2.0 * math.asin(min(length / (2.0 * radius), 1.0)) * math.copysign(1.0, cross)
+        angles = start + np.linspace(0.0, sweep, 33)
+        arc = centre + radius * np.column_stack([np.cos(angles), np.sin(angles)])
+        out[v] = f.project_path(v, arc)
+    return out.ravel()

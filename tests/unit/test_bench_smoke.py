@@ -8,6 +8,7 @@ from __future__ import annotations
 import json
 import math
 from collections.abc import Iterator
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -15,8 +16,8 @@ import numpy as np
 import pytest
 
 from bench import peers
-from bench.layouts import tiled_layout
-from bench.planner import BenchConfig, main, run_benchmark
+from bench.layouts import paper_layout, tiled_layout
+from bench.planner import BenchConfig, main, pick_best, pose, run_benchmark
 from swarm_common.scenario import Scenario
 
 PAPER = Path(__file__).resolve().parents[2] / "config" / "scenario-paper.yaml"
@@ -112,13 +113,31 @@ def test_numbers_finite(doc: dict[str, Any]) -> None:
             assert math.isfinite(value), path
 
 
-def test_best_known_bounds_every_feasible_run(doc: dict[str, Any]) -> None:
-    best = doc["best_known"]["cost"]
-    if best is None:
+def test_pick_best_takes_the_cheapest_feasible_plan_and_its_point() -> None:
+    # The best-known is the minimum of a pool that holds every run, so "it bounds every run"
+    # cannot fail; what can is picking it: infeasible plans never count, however cheap, and
+    # the point reported is that of the run picked.
+    candidates = [
+        {"method": "long a", "cost": 5.0, "violation": 0.0, "x": [1.0]},
+        {"method": "long b", "cost": 4.0, "violation": 0.0, "x": [2.0]},
+        {"method": "long c", "cost": 1.0, "violation": 0.3, "x": [3.0]},
+    ]
+    best = pick_best(candidates, [("own seed=0", 4.5, 0.0), ("peer", 0.5, 2.0)])
+    assert (best["cost"], best["method"], best["x_km"]) == (4.0, "long b", [2.0])
+    from_run = pick_best(candidates, [("own seed=0", 3.0, 0.0)])
+    assert (from_run["cost"], from_run["method"], from_run["x_km"]) == (3.0, "own seed=0", None)
+    assert pick_best(candidates[2:], [])["cost"] is None
+
+
+def test_best_known_point_reproduces_its_cost(doc: dict[str, Any], paper: Scenario) -> None:
+    best = doc["best_known"]
+    if best["x_km"] is None:  # the best came from a run that keeps no point
         return
-    for path, value in numbers(doc["own"]):
-        if path.endswith("best_cost_feasible") and value is not None:
-            assert value >= best, path
+    params = replace(paper.planner, **TINY.params_override)
+    sub = pose(paper, params, paper_layout(paper))
+    cost, violation = sub.objective(np.asarray(best["x_km"])[None])
+    assert float(np.sum(violation)) == 0.0
+    assert float(cost[0]) == pytest.approx(best["cost"], rel=1e-5)
 
 
 def test_penalty_is_deb_consistent() -> None:

@@ -1,15 +1,33 @@
-"""The cost of eq. 9-13 and the constraints, by hand-worked cases and against a plain loop."""
+"""The cost of eq. 9-13 and the constraints on the flown path: hand-worked cases, and every term
+against a plain-loop reference that derives the flight with trigonometry (the kernels use
+vector algebra), for random headings, moving threats, fixed tracks and unused waypoints."""
 
 import math
 
 import numpy as np
 import pytest
 
-from planner_service.planning.cost import HorizonProblem, Limits, breakdown, evaluate
+from planner_service.planning.cost import breakdown, evaluate, model_of
 from planner_service.planning.equal_step import EqualStepFrame
+from planner_service.planning.flight import FlownPath, flown_paths
+from planner_service.planning.problem import (
+    TIER_CRITICAL,
+    TIER_SEPARATION,
+    TIER_THREAT,
+    TIER_TURN,
+    Discs,
+    FixedTrack,
+    HorizonProblem,
+    Limits,
+)
 
+R_TURN = 0.2 / math.radians(12.0)  # 955 m: 200 m/s at 12 deg/s
 LIMITS = Limits(
-    max_yaw_rad=math.radians(30), min_segment_km=0.5, min_separation_km=1.0, area_half_width_km=10
+    max_yaw_rad=math.radians(30),
+    min_segment_km=0.5,
+    min_separation_km=1.0,
+    area_half_width_km=10,
+    turn_radius_km=R_TURN,
 )
 
 
@@ -21,13 +39,18 @@ def problem(origins, targets, headings=None, threats=(), threat_vel=None, mask=N
         headings = np.arctan2(d[:, 1], d[:, 0])
     threats = np.asarray(threats, float).reshape(-1, 2)
     n, k = len(origins), len(threats)
+    discs = Discs(
+        pos=threats,
+        vel=np.zeros((k, 2)) if threat_vel is None else np.asarray(threat_vel, float),
+        missile_km=np.asarray(kw.pop("missile", np.full(k, 2.0)), float),
+        keepout_km=np.asarray(kw.pop("keepout", np.zeros(k)), float),
+        threat_km=np.asarray(kw.pop("radius", np.full(k, 3.0)), float),
+        mask=np.ones((n, k), bool) if mask is None else np.asarray(mask, bool),
+    )
     return HorizonProblem(
         frame=frame,
         heading_rad=np.asarray(headings, float),
-        threat_pos=threats,
-        threat_vel=np.zeros((k, 2)) if threat_vel is None else np.asarray(threat_vel, float),
-        threat_radius_km=np.full(k, 3.0),
-        threat_mask=np.ones((n, k), bool) if mask is None else np.asarray(mask, bool),
+        discs=discs,
         limits=kw.pop("limits", LIMITS),
         speed_kmps=0.2,
         precision=kw.pop("precision", "float64"),
@@ -35,10 +58,14 @@ def problem(origins, targets, headings=None, threats=(), threat_vel=None, mask=N
     )
 
 
+# --- hand-worked cases -----------------------------------------------------------------------
+
+
 def test_straight_path_has_zero_yaw_and_length_of_ot():
     p = problem([[0, 0]], [[10, 0]])
     b = breakdown(p, np.zeros((1, 4)))
     assert b.yaw_cost == pytest.approx(0.0, abs=1e-12)
+    assert b.max_sweep_deg == pytest.approx(0.0, abs=1e-9)
     assert b.length_cost == pytest.approx(0.2 * 10.0)
     assert b.feasible
     assert b.cost == pytest.approx(2.0)
@@ -55,47 +82,93 @@ def test_known_threat_distance_and_cost_eq_4_12():
     assert b.feasible
 
 
-def test_threat_beyond_segment_end_uses_the_end_point():
-    p = problem([[0, 0]], [[10, 0]], threats=[[14, 0]], threat_lookahead_s=1e6)
-    assert breakdown(p, np.zeros((1, 4))).min_threat_distance_km == pytest.approx(4.0)
+def test_the_path_flies_on_after_t_to_the_end_of_the_lookahead():
+    # T is 4 km out (20 s at 0.2 km/s); within the 30 s look-ahead the UAV flies on 2 km past
+    # it, through a threat 1 km beyond T that the polyline itself never comes near.
+    p = problem([[0, 0]], [[4, 0]], threats=[[5, 0]], radius=[0.5], missile=[0.0])
+    b = breakdown(p, np.zeros((1, 4)))
+    assert b.min_threat_distance_km == pytest.approx(0.0, abs=1e-9)
+    assert b.violations["threat"] > 0
+    short = problem([[0, 0]], [[4, 0]], threats=[[5, 0]], radius=[0.5], missile=[0.0],
+                    lookahead_s=20.0)  # fmt: skip
+    assert breakdown(short, np.zeros((1, 4))).min_threat_distance_km == pytest.approx(1.0)
+
+
+def test_a_heading_off_the_path_flies_an_arc_of_the_turn_radius():
+    # Heading north, target 10 km east: the vehicle turns right on a circle of radius R
+    # centred at (R, 0) until it points at P_1, and arrives at P_1 heading along the tangent.
+    p = problem([[0, 0]], [[10, 0]], headings=[math.pi / 2])
+    flight = flown_paths(np.zeros((1, 4)), *_packed(p))[0]
+    p1 = np.array([2.0, 0.0])
+    centre = np.array([R_TURN, 0.0])
+    a = np.array(flight.vertices[1])
+    assert np.linalg.norm(a - centre) == pytest.approx(R_TURN)
+    tangent = p1 - a
+    assert float(tangent @ (a - centre)) == pytest.approx(0.0, abs=1e-9)  # tangent at A
+    for t in np.linspace(0.0, flight.durations[0], 9):
+        x, y = flight.position_at(float(t))
+        assert math.hypot(x - centre[0], y - centre[1]) == pytest.approx(R_TURN)
+    arrival_deg = math.degrees(math.atan2(tangent[1], tangent[0]))  # east-south-east
+    b = breakdown(p, np.zeros((1, 4)))
+    assert b.max_sweep_deg >= 90.0 - arrival_deg - 1e-6  # the first leg's arc (later ones less)
+    assert flight.sweeps[0] == pytest.approx(math.radians(90.0 - arrival_deg))
+    assert flight.headings[1] == pytest.approx((tangent / np.linalg.norm(tangent)).tolist())
+    # Eq. 1 is the paper's, on the plan: a straight polyline has no turn, whatever is flown.
+    assert b.max_yaw_deg == pytest.approx(0.0, abs=1e-5)
+
+
+def test_a_waypoint_behind_within_two_turn_radii_cannot_be_reached():
+    # Heading west, P_1 0.8 km east: the sim passes such a waypoint by (sim.world.OwnUav).
+    p = problem([[0, 0]], [[4, 0]], headings=[math.pi])
+    b = breakdown(p, np.zeros((1, 4)))
+    # The first leg alone misses by 2R - 0.8 km (the legs after it, flown from where the
+    # model's arc left the vehicle, may miss too).
+    assert b.violations["reach"] >= 2 * R_TURN - 0.8 - 1e-9
+    assert b.worst is not None and b.worst[0] == "reach"
+    assert b.tiers[TIER_CRITICAL] > 0
 
 
 @pytest.mark.parametrize(
-    ("case", "constraint"),
+    ("case", "constraint", "tier"),
     [
-        ("yaw", "yaw"),
-        ("initial_turn", "yaw"),
-        ("segment", "segment"),
-        ("threat", "threat"),
-        ("separation", "separation"),
-        ("boundary", "boundary"),
+        ("yaw", "yaw", TIER_TURN),
+        ("segment", "segment", TIER_TURN),
+        ("threat", "threat", TIER_THREAT),
+        ("missile", "missile", TIER_CRITICAL),
+        ("separation", "separation", TIER_SEPARATION),
+        ("keepout", "keepout", TIER_SEPARATION),
+        ("boundary", "boundary", TIER_THREAT),
     ],
 )
-def test_each_constraint_alone_makes_a_plan_infeasible(case, constraint):
+def test_each_constraint_alone_makes_a_plan_infeasible(case, constraint, tier):
     offsets = np.zeros((1, 4))
     kwargs: dict = {}
     origins, targets = [[0.0, 0.0]], [[10.0, 0.0]]
     if case == "yaw":
         offsets[0, 1] = 1.5  # P1 (2,0) -> P2 (4,1.5): a 37 deg turn at P1
-    elif case == "initial_turn":
-        kwargs["headings"] = [math.radians(90)]
     elif case == "segment":
         origins, targets = [[0.0, 0.0]], [[2.4, 0.0]]  # m_v = 3, steps of 0.6 km
-        offsets[0, :3] = [0.0, 0.0, 0.0]
-        kwargs["limits"] = Limits(LIMITS.max_yaw_rad, 0.7, 1.0, 10.0)
+        kwargs["limits"] = Limits(LIMITS.max_yaw_rad, 0.7, 1.0, 10.0, R_TURN)
+        kwargs["lookahead_s"] = 10.0  # no run-on past T out of the area
     elif case == "threat":
-        kwargs["threats"] = [[5.0, 2.0]]
+        kwargs.update(threats=[[5.0, 2.5]], missile=[2.0])
+    elif case == "missile":
+        kwargs.update(threats=[[5.0, 1.5]], radius=[0.0], missile=[2.0])
     elif case == "separation":
         origins, targets = [[0.0, 0.0], [0.0, 0.5]], [[10.0, 0.0], [10.0, 0.5]]
         offsets = np.zeros((2, 4))
+    elif case == "keepout":
+        kwargs.update(threats=[[5.0, 1.0]], radius=[0.0], missile=[0.0], keepout=[1.5])
     elif case == "boundary":
-        origins, targets = [[8.0, 0.0]], [[8.0, 6.0]]
-        offsets[0] = [-2.4, -2.4, -2.4, -2.4]  # all four waypoints at x = 10.4
-        kwargs["limits"] = Limits(math.radians(90), 0.5, 1.0, 10.0)
+        origins, targets = [[9.0, -5.0]], [[9.0, 5.0]]
+        offsets[0] = [-1.5, -1.5, -1.5, -1.5]  # all four waypoints at x = 10.5
+        kwargs["limits"] = Limits(math.radians(90), 0.5, 1.0, 10.0, R_TURN)
+        kwargs["lookahead_s"] = 1.0
     b = breakdown(problem(origins, targets, **kwargs), offsets)
     assert not b.feasible
     assert b.violations[constraint] > 0
     assert all(v == 0 for k, v in b.violations.items() if k != constraint), b.violations
+    assert b.tiers[tier] > 0 and sum(b.tiers) == pytest.approx(b.tiers[tier])
 
 
 def test_time_sync_sees_a_crossing_that_same_index_misses():
@@ -114,7 +187,7 @@ def test_time_sync_sees_a_crossing_that_same_index_misses():
 def test_time_sync_does_not_flag_paths_that_cross_at_different_times():
     # B reaches the crossing point 25 s after A has passed it.
     origins, targets = [[0.0, 0.0], [5.0, -10.0]], [[10.0, 0.0], [5.0, 10.0]]
-    b = breakdown(problem(origins, targets, lookahead_s=1e6), np.zeros((2, 4)))
+    b = breakdown(problem(origins, targets, lookahead_s=60.0), np.zeros((2, 4)))
     assert b.violations["separation"] == 0
     # Relative position (0.2t - 5, 10 - 0.2t) is closest at 0.2t = 7.5: 2.5 * sqrt(2) km.
     assert b.min_separation_km == pytest.approx(2.5 * math.sqrt(2), rel=1e-6)
@@ -132,15 +205,14 @@ def test_pairs_too_far_apart_to_meet_within_the_lookahead_are_not_checked():
     far = problem([[0.0, 0.0], [0.0, 13.5]], [[10.0, 0.0], [10.0, 13.5]])
     near = problem([[0.0, 0.0], [0.0, 12.5]], [[10.0, 0.0], [10.0, 12.5]])
     assert far.pairs[0].size == 0 and near.pairs[0].size == 1
-    assert far.index_pairs[0].size == 1  # eq. 13's cost term still sees every pair
 
 
 def test_threats_out_of_reach_within_the_lookahead_are_left_out():
     # Reach at H = 30 s, UAV and threat both at 0.2 km/s: 3 + 0.4 * 30 = 15 km.
     vel = [[0.2, 0.0], [0.2, 0.0]]
     p = problem([[0, 0]], [[10, 0]], threats=[[0, 14.9], [0, 15.1]], threat_vel=vel)
-    assert p.threat_lists.mask.tolist() == [[True]]
-    assert p.threat_lists.y.tolist() == [[14.9]]
+    assert p.disc_lists.mask.tolist() == [[True]]
+    assert p.disc_lists.y.tolist() == [[14.9]]
     far = problem([[0, 0]], [[10, 0]], threats=[[0, 15.1]], threat_vel=vel[:1])
     assert breakdown(far, np.zeros((1, 4))).threat_cost == 0.0
 
@@ -163,138 +235,342 @@ def test_unused_waypoints_add_no_cost():
     b4, b1 = breakdown(four, offsets), breakdown(one, offsets[:, :1])
     assert b4.threat_cost == pytest.approx(b1.threat_cost, rel=1e-12) and b1.threat_cost > 0
     assert b4.cost == pytest.approx(b1.cost, rel=1e-12)
-    assert b4.violation == b1.violation
+    assert b4.violations == b1.violations
 
 
-def reference_cost(p: HorizonProblem, offsets: np.ndarray) -> tuple[float, float]:
-    """Eq. 9-13 with plain loops, same-index separation; threats at T_j + v_j t while the UAV
-    flies at the common speed from t = 0; fixed tracks' points at the same indices."""
-    pts = p.frame.decode(offsets)
-    fixed = [np.column_stack([f.x, f.y]) for f in p.fixed]
-    n_uavs, q = pts.shape[0], pts.shape[1]
-    yaw = length = threat = sep = 0.0
-    viol = 0.0
-    for v in range(n_uavs):
-        heads = [
-            math.atan2(pts[v, i + 1, 1] - pts[v, i, 1], pts[v, i + 1, 0] - pts[v, i, 0])
-            for i in range(q - 1)
-        ]
-        turns = [
-            abs((heads[i + 1] - heads[i] + math.pi) % (2 * math.pi) - math.pi) for i in range(q - 2)
-        ]
-        yaw += sum(turns)
-        first = abs((heads[0] - p.heading_rad[v] + math.pi) % (2 * math.pi) - math.pi)
-        viol += sum(max(0.0, t - p.limits.max_yaw_rad) for t in [*turns, first])
-        flown = 0.0
-        for i in range(q - 1):
-            a, b = pts[v, i], pts[v, i + 1]
-            s = math.dist(a, b)
-            length += s
-            viol += max(0.0, p.limits.min_segment_km - s)
-            t_a, t_b = flown / p.speed_kmps, (flown + s) / p.speed_kmps
-            flown += s
-            for j, t in enumerate(p.threat_pos):
-                if not p.threat_mask[v, j]:
-                    continue
-                # Relative to the moving threat the UAV flies from a_rel to b_rel.
-                a_rel = a - (t + p.threat_vel[j] * t_a)
-                b_rel = b - (t + p.threat_vel[j] * t_b)
-                ab = b_rel - a_rel
-                u = min(max(-float(a_rel @ ab) / float(ab @ ab), 0.0), 1.0)
-                d = float(np.hypot(*(a_rel + u * ab)))
-                threat += 3.0 / d
-                viol += max(0.0, 3.0 - d)
-        for i in range(1, q - 1):
-            for c in pts[v, i]:
-                viol += max(0.0, abs(c) - p.limits.area_half_width_km)
-    for v in range(n_uavs):
-        for u in range(n_uavs):
-            if u != v:
-                d = [math.dist(pts[v, i], pts[u, i]) for i in range(1, q - 1)]
-                sep += sum(p.limits.min_separation_km / x for x in d)
-                if u > v:
-                    viol += max(0.0, p.limits.min_separation_km - min(d))
-        for track in fixed:
-            d = [math.dist(pts[v, i], track[i]) for i in range(1, q - 1)]
-            sep += 2 * sum(p.limits.min_separation_km / x for x in d)  # (v, f) and (f, v)
-            viol += max(0.0, p.limits.min_separation_km - min(d))
-    return 0.2 * yaw + 0.2 * length + 0.3 * threat + 0.3 * sep, viol
+def test_eq_13_counts_only_waypoints_both_uavs_use():
+    # Issue 10 item 6: UAV 1 is 1.2 km from its target and uses one waypoint; its three unused
+    # ones sit on T and must not add d_min / d terms against UAV 0's waypoints.
+    origins, targets = [[0.0, 0.0], [1.0, 1.0]], [[10.0, 0.0], [2.2, 1.0]]
+    p = problem(origins, targets)
+    assert p.frame.waypoints_used.tolist() == [4, 1]
+    pts = p.frame.decode(np.zeros((2, 4)))
+    d = math.dist(pts[0, 1], pts[1, 1])  # P_01 against P_11 only
+    assert breakdown(p, np.zeros((2, 4))).separation_cost == pytest.approx(0.3 * 2 * 1.0 / d)
 
 
-@pytest.mark.parametrize("moving", [False, True], ids=["static", "moving+fixed"])
-@pytest.mark.parametrize("precision", ["float64", "float32"])
-def test_vectorised_cost_equals_plain_loop_reference(precision, moving):
-    from planner_service.planning.cost import FixedTrack
+# --- fixed tracks (issue 10 item 3) -------------------------------------------------------------
 
-    origins = [[-9.8, -9.8], [9.8, -9.8], [9.8, 9.8], [-9.8, 9.8]]
-    targets = [[4.0, 4.0], [-4.0, 4.0], [-4.0, -4.0], [4.0, -4.0]]
-    threats = targets
-    mask = ~np.eye(4, dtype=bool)
-    p = problem(
-        origins,
-        targets,
-        headings=np.radians([45, 135, 225, 315]),
-        threats=threats,
-        mask=mask,
-        separation="same_index",
-        precision=precision,
-        threat_lookahead_s=1e6,  # every threat in reach: the reference has no broad phase
-        threat_vel=[[0.1, 0.0], [0.0, -0.15], [-0.05, 0.05], [0.0, 0.0]] if moving else None,
-        fixed=(FixedTrack(np.linspace(-5, 5, 7), np.linspace(0, 3, 7)),) if moving else (),
+
+def crossing_with(track: FixedTrack) -> HorizonProblem:
+    """UAV 0 flies east along y = 0 from (-5, 0); the fixed track crosses at (0, 0) at the
+    same moment, 25 s in, flying north."""
+    return problem([[-5.0, 0.0]], [[15.0, 0.0]], fixed=(track,))
+
+
+def test_separation_sees_a_fixed_track_over_the_whole_lookahead():
+    # The same straight line as two points and as a polyline of 0.5 km legs: both cross.
+    y = np.arange(-5.0, 5.01, 0.5)
+    dense = FixedTrack(np.zeros_like(y), y)
+    sparse = FixedTrack(np.array([0.0, 0.0]), np.array([-5.0, 5.0]))
+    for track in (dense, sparse):
+        b = breakdown(crossing_with(track), np.zeros((1, 4)))
+        assert b.min_separation_km == pytest.approx(0.0, abs=1e-9)
+        assert b.violations["separation"] == pytest.approx(1.0)
+
+
+def test_a_fixed_track_flies_on_past_its_end():
+    # Only 1 km of polyline, ending 4 km before the crossing: flown on, it still crosses.
+    short = FixedTrack(np.array([0.0, 0.0]), np.array([-5.0, -4.0]))
+    assert breakdown(crossing_with(short), np.zeros((1, 4))).min_separation_km == pytest.approx(
+        0.0, abs=1e-9
     )
-    rng = np.random.default_rng(11)
-    offsets = rng.uniform(-10, 10, size=(25, 4, 4))
-    offsets[:5] *= 0.05  # some nearly straight, mostly infeasible through the threats
-    ev = evaluate(p, offsets)
-    rtol = 1e-10 if precision == "float64" else 2e-4
-    for k in range(len(offsets)):
-        cost, viol = reference_cost(p, offsets[k])
-        assert ev.cost[k] == pytest.approx(cost, rel=rtol)
-        assert ev.violation[k] == pytest.approx(
-            viol, rel=rtol, abs=1e-4 if precision == "float32" else 1e-9
-        )
 
 
-def test_cpa_never_exceeds_densely_sampled_distance():
+def test_planned_paths_are_separated_after_reaching_t():
+    # UAV 0 reaches T at (2, 0) after 10 s and flies on east; UAV 1 crosses (4, 0) at 20 s.
+    p = problem([[0.0, 0.0], [4.0, -4.0]], [[2.0, 0.0], [4.0, 6.0]])
+    b = breakdown(p, np.zeros((2, 4)))
+    assert b.min_separation_km == pytest.approx(0.0, abs=1e-9)
+
+
+# --- the flown model -------------------------------------------------------------------------
+
+
+def _packed(p: HorizonProblem):
+    m = model_of(p)
+    return m.uav, m.stations, m.k
+
+
+@pytest.mark.parametrize("heading_deg", [0, 10, 45, 90, 135, 170, -60, -120, 179])
+def test_the_arc_stays_within_its_bulge_of_the_chord_at_equal_times(heading_deg):
+    p = problem([[0.0, 0.0]], [[8.0, 3.0]], headings=[math.radians(heading_deg)])
+    f = flown_paths(np.array([[1.0, -0.5, 0.3, 0.0]]), *_packed(p))[0]
+    for leg, sweep in enumerate(f.sweeps):
+        (ox, oy), (ax, ay) = f.vertices[2 * leg], f.vertices[2 * leg + 1]
+        arc = f.durations[2 * leg]
+        start = sum(f.durations[: 2 * leg])
+        bulge = R_TURN * (1 - math.cos(sweep / 2))
+        worst = 0.0
+        for t in np.linspace(0.0, arc, 200):
+            x, y = f.position_at(float(start + t))
+            frac = t / arc if arc > 0 else 0.0
+            cx, cy = ox + frac * (ax - ox), oy + frac * (ay - oy)
+            worst = max(worst, math.hypot(x - cx, y - cy))
+        assert worst <= bulge + 1e-9
+        assert worst >= 0.99 * bulge  # and the bound is tight: reached at mid-arc
+
+
+def test_modelled_separation_is_a_lower_bound_of_the_sampled_flight():
+    rng = np.random.default_rng(5)
     origins = [[-9.8, -9.8], [9.8, -9.8], [0.0, -9.0]]
     targets = [[4.0, 4.0], [-4.0, 4.0], [0.0, 9.0]]
-    p = problem(origins, targets, lookahead_s=1e6)
-    rng = np.random.default_rng(5)
-    offsets = rng.uniform(-5, 5, size=(10, 3, 4))
+    for trial in range(6):
+        headings = rng.uniform(-math.pi, math.pi, 3)
+        p = problem(origins, targets, headings=headings, lookahead_s=60.0)
+        offsets = rng.uniform(-4, 4, size=(3, 4))
+        b = breakdown(p, offsets)
+        flights = flown_paths(offsets, *_packed(p))
+        times = np.arange(0.0, 60.0, 0.05)
+        tracks = [np.array([f.position_at(float(t)) for t in times]) for f in flights]
+        sampled = min(
+            float(np.min(np.linalg.norm(tracks[a] - tracks[b_], axis=1)))
+            for a, b_ in zip(*p.pairs, strict=True)
+        )
+        bulges = sum(R_TURN * (1 - math.cos(max(f.sweeps) / 2)) for f in flights)
+        assert b.min_separation_km <= sampled + 1e-6, trial
+        assert b.min_separation_km >= sampled - bulges - 0.4 * 0.05 - 1e-6, trial
+
+
+# --- every term against a plain-loop reference ------------------------------------------------
+
+
+def _cs_leg(x0, heading, p, radius):
+    """One leg flown from x0 with heading (rad) to p, by trigonometry: the arc's end A, its
+    sweep and bulge, the arrival heading (rad), and by how much p cannot be reached."""
+    h = np.array([math.cos(heading), math.sin(heading)])
+    d = p - x0
+    chord = float(np.hypot(*d))
+    if chord <= 1e-9:
+        return x0, 0.0, 0.0, heading, 0.0
+    s = 1.0 if h[0] * d[1] - h[1] * d[0] >= 0 else -1.0
+    centre = x0 + s * radius * np.array([-h[1], h[0]])
+    q = p - centre
+    dist = float(np.hypot(*q))
+    miss = radius - dist
+    if h @ d < 0 and chord < 2 * radius:
+        miss = max(miss, 2 * radius - chord)
+    ang_t = math.atan2(q[1], q[0]) - s * math.acos(radius / max(dist, radius))
+    a = centre + radius * np.array([math.cos(ang_t), math.sin(ang_t)])
+    sweep = (s * (ang_t - math.atan2(*(x0 - centre)[::-1]))) % (2 * math.pi)
+    if sweep > 2 * math.pi - 0.5:
+        sweep = 0.0
+    return a, sweep, radius * (1 - math.cos(sweep / 2)), ang_t + s * math.pi / 2, max(miss, 0.0)
+
+
+def reference(p: HorizonProblem, offsets: np.ndarray) -> dict[str, float]:
+    """Rows of one plan by plain loops: the flight by trigonometry, every term as written in
+    the paper and in ``terms``' docstrings, every sum in float64."""
+    lim, speed, horizon = p.limits, p.speed_kmps, p.lookahead_s
+    w_yaw, w_len, w_threat, w_sep = p.weights
+    radius = lim.turn_radius_km
     pts = p.frame.decode(offsets)
-    from planner_service.planning.cost import _Paths
-
-    sep = _Paths(p, offsets).separation_distance()  # (P, n)
-    for k in range(len(offsets)):
-        tracks = [_sample(pts[k, v], 0.2, 0.05) for v in range(3)]
-        for pair, (a, b) in enumerate(zip(*p.pairs, strict=True)):
-            n = min(len(tracks[a]), len(tracks[b]))
-            sampled = np.min(np.linalg.norm(tracks[a][:n] - tracks[b][:n], axis=1))
-            assert sep[pair, k] <= sampled + 1e-9
-            assert sep[pair, k] >= sampled - 0.2 * 0.05 * 2  # within one sample's relative motion
-
-
-def _sample(path: np.ndarray, speed: float, dt: float) -> np.ndarray:
-    seg = np.diff(path, axis=0)
-    cum = np.concatenate([[0.0], np.cumsum(np.linalg.norm(seg, axis=1))])
-    s = np.arange(0.0, cum[-1], speed * dt)
-    return np.column_stack([np.interp(s, cum, path[:, 0]), np.interp(s, cum, path[:, 1])])
-
-
-@pytest.mark.parametrize("separation", ["time_sync", "same_index"])
-def test_fused_evaluation_equals_the_sum_of_its_terms(separation):
-    from planner_service.planning.cost import FixedTrack, cost_terms
-
-    origins = [[-9.8, -9.8], [-8.0, -9.0], [2.0, 2.0]]
-    targets = [[4.0, 4.0], [-6.0, 4.0], [3.2, 2.4]]  # the third is close: fewer waypoints
-    fixed = (FixedTrack(np.array([-9.0, -9.0]), np.array([-9.5, 5.0])),)
-    p = problem(
-        origins, targets, threats=[[-4, -4], [4, -4], [-4, 4]], separation=separation,
-        fixed=fixed,
+    used = p.frame.waypoints_used
+    m = p.frame.m
+    out = dict.fromkeys(
+        ["yaw_cost", "length_cost", "threat_cost", "separation_cost", "reach", "missile",
+         "separation", "keepout", "threat", "boundary", "yaw", "segment"], 0.0,
     )  # fmt: skip
-    assert not p.frame.active.all() and p.pairs[0].size > 0
-    offsets = np.random.default_rng(2).uniform(-6, 6, size=(30, 3, 4))
-    fused, terms = evaluate(p, offsets), cost_terms(p, offsets)
-    np.testing.assert_allclose(fused.cost, terms.cost, rtol=1e-12)
-    np.testing.assert_allclose(fused.violation, terms.violation, rtol=1e-12, atol=1e-12)
-    assert (fused.violation > 0).all() and np.ptp(fused.violation) > 1.0
+    out.update(min_threat_km=math.inf, min_separation_km=math.inf, max_yaw_rad=0.0,
+               min_segment_km=math.inf, max_coordinate_km=0.0, max_sweep_rad=0.0)  # fmt: skip
+    flights = []
+    for v in range(p.n_uavs):
+        heading = float(p.heading_rad[v])
+        verts, durs, bulges, headings = [pts[v, 0]], [], [], [heading]
+        for leg in range(m + 1):
+            start, end = pts[v, leg], pts[v, leg + 1]
+            a, sweep, bulge, heading_t, miss = _cs_leg(start, heading, end, radius)
+            out["reach"] += miss
+            out["max_sweep_rad"] = max(out["max_sweep_rad"], sweep)
+            verts += [a, end]
+            durs += [radius * sweep / speed, math.dist(a, end) / speed]
+            bulges.append(bulge)
+            if math.dist(start, end) > 1e-9:
+                heading = heading_t
+            headings.append(heading)
+        run = max(horizon - sum(durs), 0.0)
+        verts.append(verts[-1] + speed * run * np.array([math.cos(heading), math.sin(heading)]))
+        durs.append(run)
+        t0 = np.concatenate([[0.0], np.cumsum(durs)[:-1]])
+
+        def bulge_of(piece: int, bulges=bulges, durs=durs) -> float:
+            return bulges[piece // 2] if piece % 2 == 0 and piece < len(durs) - 1 else 0.0
+
+        flights.append((verts, durs, t0, bulge_of))
+        # eq. 1, 10 on the plan's polyline: chord P_i-1 P_i to chord P_i P_i+1
+        for i in range(1, int(used[v]) + 1):
+            incoming = math.atan2(*(pts[v, i] - pts[v, i - 1])[::-1])
+            outgoing = math.atan2(*(pts[v, i + 1] - pts[v, i])[::-1])
+            turn = abs((outgoing - incoming + math.pi) % (2 * math.pi) - math.pi)
+            out["yaw_cost"] += w_yaw * turn
+            out["yaw"] += max(turn - lim.max_yaw_rad, 0.0)
+            out["max_yaw_rad"] = max(out["max_yaw_rad"], turn)
+        # eq. 2, 11 on the paper's segments, the length as flown
+        for i in range(int(used[v]) + 1):
+            chord = math.dist(pts[v, i], pts[v, i + 1])
+            out["length_cost"] += w_len * (durs[2 * i] + durs[2 * i + 1]) * speed
+            if used[v] > 0:
+                out["segment"] += max(lim.min_segment_km - chord, 0.0)
+                out["min_segment_km"] = min(out["min_segment_km"], chord)
+        # eq. 3: every arc's two ends padded with its bulge, up to the last leg in use
+        for leg in range(int(used[v]) + 1):
+            for pt in (verts[2 * leg], verts[2 * leg + 1]):
+                for c in pt:
+                    padded = abs(c) + bulges[leg]
+                    out["boundary"] += max(padded - lim.area_half_width_km, 0.0)
+                    out["max_coordinate_km"] = max(out["max_coordinate_km"], padded)
+        # eq. 4, 5, 12 against every disc that applies
+        dl = p.disc_lists
+        for j in range(dl.count):
+            if not dl.mask[v, j]:
+                continue
+            pos, vel = np.array([dl.x[v, j], dl.y[v, j]]), np.array([dl.vx[v, j], dl.vy[v, j]])
+            piece_d = []
+            for i in range(len(durs)):
+                start = verts[i] - (pos + vel * t0[i])
+                seg = (verts[i + 1] - verts[i]) - vel * durs[i]
+                ss = max(float(seg @ seg), 1e-9)
+                u = min(max(-float(start @ seg) / ss, 0.0), 1.0)
+                dd = float(np.hypot(*(start + u * seg))) - bulge_of(i)
+                piece_d.append(dd)
+                for name in ("missile", "keepout", "threat"):  # a radius of 0: not in it
+                    r = getattr(dl, f"{name}_km")[v, j]
+                    out[name] += max(r - dd, 0.0) if r > 0 else 0.0
+                if dl.threat_km[v, j] > 0:
+                    out["min_threat_km"] = min(out["min_threat_km"], dd)
+                if dl.keepout_km[v, j] > 0:
+                    clear = dd - dl.keepout_km[v, j] + lim.min_separation_km
+                    out["min_separation_km"] = min(out["min_separation_km"], clear)
+            if dl.threat_km[v, j] > 0:
+                for i in range(int(used[v]) + 1):
+                    dd = min(piece_d[2 * i], piece_d[2 * i + 1])
+                    out["threat_cost"] += w_threat * dl.threat_km[v, j] / max(dd, 1e-9)
+    # eq. 6 at equal time (or at equal index, the paper's literal form), and eq. 13
+    for a, b in zip(*p.pairs, strict=True):
+        near = math.inf
+        va, da, ta, ba = flights[a]
+        vb, db, tb, bb = flights[b]
+        if p.separation == "same_index":
+            shared = min(int(used[a]), int(used[b]))
+            near = min((math.dist(pts[a, i], pts[b, i]) for i in range(1, shared + 1)),
+                       default=math.inf)  # fmt: skip
+            da = []  # no windows
+        for i in range(len(da)):
+            for j in range(len(db)):
+                lo = max(ta[i], tb[j])
+                hi = min(ta[i] + da[i], tb[j] + db[j], horizon)
+                if hi < lo:
+                    continue
+                near = min(near, _window(va, da, ta, i, vb, db, tb, j, lo, hi) - ba(i) - bb(j))
+        out["separation"] += max(lim.min_separation_km - near, 0.0)
+        out["min_separation_km"] = min(out["min_separation_km"], near)
+    for f_index, track in enumerate(p.fixed):
+        for a, f in zip(*p.fixed_pairs, strict=True):
+            if f != f_index:
+                continue
+            near = math.inf
+            va, da, ta, ba = flights[a]
+            fv, fd, ft = _fixed_pieces(track, speed, horizon)
+            for i in range(len(da)):
+                for j in range(len(fd)):
+                    lo = max(ta[i], ft[j])
+                    hi = min(ta[i] + da[i], ft[j] + fd[j], horizon)
+                    if hi < lo:
+                        continue
+                    near = min(near, _window(va, da, ta, i, fv, fd, ft, j, lo, hi) - ba(i))
+            out["separation"] += max(lim.min_separation_km - near, 0.0)
+            out["min_separation_km"] = min(out["min_separation_km"], near)
+    for a in range(p.n_uavs):
+        for b in range(a + 1, p.n_uavs):
+            for i in range(1, min(int(used[a]), int(used[b])) + 1):
+                dd = max(math.dist(pts[a, i], pts[b, i]), 1e-9)
+                out["separation_cost"] += 2 * w_sep * lim.min_separation_km / dd
+    out["cost"] = sum(out[k] for k in ("yaw_cost", "length_cost", "threat_cost",
+                                        "separation_cost"))  # fmt: skip
+    return out
+
+
+def _window(va, da, ta, i, vb, db, tb, j, lo, hi) -> float:
+    """Closest approach of piece i of a and piece j of b over [lo, hi], by dense sampling of
+    the relative motion's closed form: a straight line, so its distance is convex in t."""
+
+    def at(v, d, t0, k, t):
+        f = 0.0 if d[k] <= 0 else (t - t0[k]) / d[k]
+        return v[k] + f * (v[k + 1] - v[k])
+
+    def gap(t):
+        return float(np.hypot(*(at(va, da, ta, i, t) - at(vb, db, tb, j, t))))
+
+    lo_t, hi_t = lo, hi
+    for _ in range(100):  # golden-section search on a convex function
+        m1, m2 = lo_t + (hi_t - lo_t) * 0.382, lo_t + (hi_t - lo_t) * 0.618
+        if gap(m1) < gap(m2):
+            hi_t = m2
+        else:
+            lo_t = m1
+    return min(gap(lo), gap(hi), gap(0.5 * (lo_t + hi_t)))
+
+
+def _fixed_pieces(track: FixedTrack, speed: float, horizon: float):
+    pts = [np.array([x, y]) for x, y in zip(track.x, track.y, strict=True)]
+    verts, durs = [pts[0]], []
+    for q in pts[1:]:
+        if math.dist(verts[-1], q) > 1e-9:
+            durs.append(math.dist(verts[-1], q) / speed)
+            verts.append(q)
+    t = sum(durs)
+    last = verts[-1] - verts[-2] if len(verts) > 1 else np.zeros(2)
+    unit = last / np.hypot(*last) if np.hypot(*last) > 0 else np.zeros(2)
+    run = max(horizon - t, 0.0)
+    verts.append(verts[-1] + unit * speed * run)
+    durs.append(run)
+    return verts, durs, np.concatenate([[0.0], np.cumsum(durs)[:-1]])
+
+
+@pytest.mark.parametrize("precision", ["float64", "float32"])
+@pytest.mark.parametrize("separation", ["time_sync", "same_index"])
+def test_every_term_equals_the_plain_loop_reference(precision, separation):
+    rng = np.random.default_rng(11)
+    origins = [[-9.8, -9.8], [-8.0, -9.0], [2.0, 2.0], [6.0, -3.0]]
+    targets = [[4.0, 4.0], [-6.0, 4.0], [3.2, 2.4], [-2.0, -5.0]]  # the third: fewer waypoints
+    threats = [[-4.0, -4.0], [4.0, -4.0], [-4.0, 4.0], [0.0, 0.0]]
+    p = problem(
+        origins, targets, headings=rng.uniform(-math.pi, math.pi, 4), threats=threats,
+        threat_vel=[[0.1, 0.0], [0.0, -0.15], [-0.05, 0.05], [0.0, 0.0]],
+        mask=~np.eye(4, dtype=bool), missile=[2.0, 2.0, 2.0, 0.0], keepout=[0, 0, 0, 1.5],
+        radius=[3.0, 3.0, 3.0, 0.0], separation=separation, precision=precision,
+        threat_lookahead_s=1e6,
+        fixed=(FixedTrack(np.linspace(-5, 5, 7), np.linspace(0, 3, 7)),
+               FixedTrack(np.array([1.0]), np.array([-1.0]))),
+    )  # fmt: skip
+    assert not p.frame.active.all() and p.pairs[0].size > 0 and p.fixed_pairs[0].size > 0
+    offsets = rng.uniform(-6, 6, size=(25, 4, 4))
+    offsets[:5] *= 0.05  # nearly straight
+    rows = model_of(p).rows(offsets).astype(float).copy()
+    from planner_service.planning.terms import ROW
+
+    # float64: atan2 is a polynomial good to 1.2e-7 rad per turn (flight.atan2).
+    tol = dict(rel=1e-6, abs=1e-6) if precision == "float64" else dict(rel=2e-4, abs=2e-3)
+    for c in range(len(offsets)):
+        want = reference(p, offsets[c])
+        for name, value in want.items():
+            got = rows[ROW[name], c]
+            if math.isinf(value):
+                assert got >= 1e29, (c, name)
+            else:
+                assert got == pytest.approx(value, **tol), (c, name, got, value)
+    ev = evaluate(p, offsets)
+    for tier in range(4):
+        members = [c.row for c in _constraints() if c.tier == tier]
+        np.testing.assert_allclose(ev.violation[tier], rows[members].sum(axis=0), rtol=1e-5)
+
+
+def _constraints():
+    from planner_service.planning.terms import CONSTRAINTS
+
+    return CONSTRAINTS
+
+
+def test_flown_path_type_is_what_plans_carry():
+    p = problem([[0.0, 0.0]], [[10.0, 0.0]])
+    assert isinstance(flown_paths(np.zeros((1, 4)), *_packed(p))[0], FlownPath)

@@ -23,6 +23,7 @@ from hypothesis import strategies as st
 
 from planner_service.planning.cost import HorizonProblem, Limits, breakdown, evaluate
 from planner_service.planning.equal_step import EqualStepFrame
+from planner_service.planning.problem import Discs
 
 PROPERTY = settings(
     derandomize=True,
@@ -76,20 +77,25 @@ def cases(draw: st.DrawFn) -> Case:
         min_segment_km=draw(st.sampled_from([0.0, 0.1, 0.5, 1.0])),
         min_separation_km=draw(st.floats(0.1, 3.0)),
         area_half_width_km=draw(st.floats(5.0, 15.0)),
+        turn_radius_km=draw(st.sampled_from([0.0, 0.2, 0.955])),
     )
+    missile = draw(st.floats(0.0, radius))
     problem = HorizonProblem(
         frame=frame,
         heading_rad=np.arctan2(*(frame.target - frame.origin).T[::-1])
         if draw(st.booleans())
         else np.array([draw(st.floats(-math.pi, math.pi)) for _ in range(n)]),
-        threat_pos=threats,
-        threat_vel=vel if moving else np.zeros((k, 2)),
-        threat_radius_km=np.full(k, radius),
-        threat_mask=mask,
+        discs=Discs(
+            pos=threats,
+            vel=vel if moving else np.zeros((k, 2)),
+            missile_km=np.full(k, missile),
+            keepout_km=np.zeros(k),
+            threat_km=np.full(k, radius),
+            mask=mask,
+        ),
         limits=limits,
         speed_kmps=0.2,
         separation=draw(st.sampled_from(["time_sync", "same_index"])),
-        constrain_initial_turn=draw(st.booleans()),
     )
     offsets = np.array([[draw(plan_offset) for _ in range(m)] for _ in range(n)])
     return Case(problem, offsets)
@@ -153,7 +159,7 @@ def test_waypoints_in_use_are_equal_steps(fm: tuple[EqualStepFrame, int]) -> Non
 def test_finite_inputs_give_finite_outputs(case: Case) -> None:
     population = np.stack([case.offsets, -case.offsets, np.zeros_like(case.offsets)])
     ev = evaluate(case.problem, population)
-    assert ev.cost.shape == ev.violation.shape == (3,)
+    assert ev.cost.shape == (3,) and ev.violation.shape == (4, 3)
     assert np.all(np.isfinite(ev.cost)) and np.all(np.isfinite(ev.violation))
     assert np.all(ev.violation >= 0.0)
     b = breakdown(case.problem, case.offsets)
@@ -162,18 +168,20 @@ def test_finite_inputs_give_finite_outputs(case: Case) -> None:
     assert all(math.isfinite(v) and v >= 0.0 for v in b.violations.values())
     # breakdown and evaluate agree on the same plan (summation order may differ by population)
     assert math.isclose(b.cost, ev.cost[0], rel_tol=1e-9)
-    assert math.isclose(b.violation, ev.violation[0], rel_tol=1e-9, abs_tol=1e-12)
+    assert math.isclose(b.violation, ev.total_violation[0], rel_tol=1e-9, abs_tol=1e-12)
 
 
 def _margins(case: Case) -> dict[str, float]:
     """Each constraint's margin from breakdown: > 0 satisfied, < 0 broken (km or rad)."""
     b = breakdown(case.problem, case.offsets)
-    lim = case.problem.limits
-    radius = float(case.problem.threat_radius_km[0]) if case.problem.threat_radius_km.size else 0
+    lim, discs = case.problem.limits, case.problem.discs
+    radius = float(discs.threat_km[0]) if discs.threat_km.size else 0.0
+    missile = float(discs.missile_km[0]) if discs.missile_km.size else 0.0
     return {
         "yaw": lim.max_yaw_rad - math.radians(b.max_yaw_deg),
         "segment": b.min_segment_km - lim.min_segment_km,
         "threat": b.min_threat_distance_km - radius,
+        "missile": b.min_threat_distance_km - missile if missile > 0 else math.inf,
         "separation": b.min_separation_km - lim.min_separation_km,
         "boundary": lim.area_half_width_km - b.max_abs_coordinate_km,
     }
@@ -190,6 +198,8 @@ def test_violation_is_zero_exactly_when_every_constraint_holds(case: Case) -> No
     margins = _margins(case)
     assume(all(abs(v) > BAND for v in margins.values() if math.isfinite(v)))
     b = breakdown(case.problem, case.offsets)
+    # Reach (the flown model's precondition) has no distance margin to compare with here.
+    assume(b.violations["reach"] == 0.0)
     event("feasible" if b.feasible else "infeasible")
     assert (b.violation == 0.0) == all(v > 0 for v in margins.values())
     assert b.feasible == (b.violation == 0.0)
