@@ -3,8 +3,12 @@ PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
+# numba caches each kernel keyed on its own file only: a kernel whose callee in another file
+# changed would load stale code. So any change under planning/ drops the whole cache and
+# compiles afresh (about 30 s), before the tests.
+KERNELS := $(VENV)/.kernels
 
-.PHONY: venv test lint demo bench clean
+.PHONY: venv kernels test lint demo bench clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -14,17 +18,24 @@ $(STAMP): pyproject.toml
 
 venv: $(STAMP)
 
+$(KERNELS): $(STAMP) $(wildcard planner_service/planning/*.py)
+	find planner_service -name '*.nb[ic]' -delete
+	$(BIN)/planner-service compile
+	touch $(KERNELS)
+
+kernels: $(KERNELS)
+
 lint: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/mypy
 
-test: lint
+test: lint $(KERNELS)
 	$(BIN)/pytest -q
 
-demo: $(STAMP)
+demo: $(KERNELS)
 	$(BIN)/planner-service demo
 
-bench: $(STAMP)
+bench: $(KERNELS)
 	$(BIN)/python -m bench.planner --quick
 
 clean:

@@ -47,7 +47,9 @@ dt_s: 1.0                 # RHC control horizon Δt: one snapshot, plan and uplo
 
 tracks:
   own_silent_s: 3.5       # a UAV not heard for this long leaves the plan (QGC's link-loss time)
-  enemy_extrapolate_s: 5.0  # a silent enemy is flown on at constant velocity this long, then dropped
+  enemy_fresh_s: 1.5      # vehicle s: an enemy report this old is fresh (only then is a strike seen)
+  enemy_coast_s: 20.0     # vehicle s: a silent enemy is flown on, its radius growing by V x age;
+                          # then it is lost: held where predicted, reported, never dropped
   max_speed_mps: 1000.0   # position reports faster than this are wild values and are rejected
 
 control_socket: /run/planner-service/control.sock  # AF_UNIX, mode 0600, for `planner-service status`

@@ -1,8 +1,9 @@
 """`planner-service`: the command line.
 
-Subcommands: ``run`` (the daemon), ``missions`` and ``status`` (ask the daemon, or the vehicles),
-``demo`` (the daemon against the bundled SITL, end to end), ``simulate`` (offline closed-loop
-engagement), ``convergence`` (Figure 7).
+Subcommands: ``run`` (the daemon), ``compile`` (its kernels, ahead of the first start),
+``missions`` and ``status`` (ask the daemon, or the vehicles), ``demo`` (the daemon against the
+bundled SITL, end to end), ``simulate`` (offline closed-loop engagement), ``convergence``
+(Figure 7).
 """
 
 from __future__ import annotations
@@ -93,6 +94,21 @@ def _parser() -> argparse.ArgumentParser:
         "--config", type=Path, required=True, help="service YAML (config/planner.yaml)"
     )
     run.set_defaults(handler=_cmd_run)
+
+    compile_ = sub.add_parser(
+        "compile",
+        help="compile the planner's kernels into numba's cache (else the first start does)",
+        description="Plan one made-up engagement so that numba compiles the cost kernels "
+        "and caches them (in NUMBA_CACHE_DIR, or next to the package). The daemon's first start "
+        "otherwise spends about 40 s on this before READY=1. Run it after every install.",
+    )
+    compile_.add_argument(
+        "--config",
+        type=Path,
+        help="service YAML whose planner to compile for (default: the "
+        "bundled paper scenario's settings)",
+    )
+    compile_.set_defaults(handler=_cmd_compile)
 
     missions = sub.add_parser(
         "missions",
@@ -323,6 +339,33 @@ def _cmd_run(args: argparse.Namespace) -> int:
         stream=sys.stderr,
     )
     return asyncio.run(run_daemon(config))
+
+
+def _cmd_compile(args: argparse.Namespace) -> int:
+    import os
+    import time
+
+    from planner_service.config import PlannerConfig
+    from planner_service.plan_worker import PlannerSpec, warm_up
+    from planner_service.runtime import tune_for_planning
+
+    if args.config is not None:
+        planner = load_config(args.config).planner
+    else:
+        sc = load_scenario(DEFAULT_SCENARIO)
+        planner = PlannerConfig(
+            sc.rules, sc.planner, sc.speed_mps, sc.area_half_width_km, sc.altitude_m,
+            turn_rate_dps=sc.turn_rate_dps,
+        )  # fmt: skip
+    tune_for_planning()
+    start = time.perf_counter()
+    warm_up(PlannerSpec.of(planner), strict=True)
+    where = os.environ.get("NUMBA_CACHE_DIR") or "next to the package (__pycache__)"
+    print(
+        f"planner kernels ({planner.params.precision}) ready in "
+        f"{time.perf_counter() - start:.1f} s; cache: {where}"
+    )
+    return 0
 
 
 def _cmd_missions(args: argparse.Namespace) -> int:

@@ -19,6 +19,7 @@ from swarm_common.scenario import (
     PlannerParams,
     Rules,
     check_assignment,
+    default_turn_rate_dps,
     load_scenario,
     read_origin,
     read_planner_params,
@@ -79,7 +80,12 @@ class EnemyConfig:
 @dataclass(frozen=True)
 class TrackLimits:
     own_silent_s: float = 3.5  # QGC's link-loss time: the UAV leaves the plan
-    enemy_extrapolate_s: float = 5.0  # a silent enemy is flown on at constant velocity this long
+    # Vehicle seconds. An enemy report this old is fresh: strikes are seen on fresh tracks
+    # only (two ADS-B squitters at 2 Hz, or 15 GLOBAL_POSITION_INT at 10 Hz, may be lost).
+    enemy_fresh_s: float = 1.5
+    # Vehicle seconds a silent enemy is flown on, its radius growing by V x age (4 km at 200
+    # m/s); then it is lost: held where predicted as a no-go region, reported, never dropped.
+    enemy_coast_s: float = 20.0
     max_speed_mps: float = 1000.0  # reports faster than this are wild values
 
 
@@ -104,6 +110,7 @@ class PlannerConfig:
     # file fits the aircraft and the rehearsal. 3 Δt: a plan takes 20-50 ms against Δt = 1 s,
     # and an RHC plan several Δt old is worth little anyway.
     cycle_timeout_s: float | None = None
+    turn_rate_dps: float = 12.0  # the vehicles' turn-rate limit (planning/flight.py)
 
     def cycle_timeout_wall_s(self, dt_s: float, time_scale: float) -> float:
         """The wall-clock wait for a cycle's plan before the planning process is replaced."""
@@ -247,14 +254,19 @@ def _read_planner(f: Fields, config_path: Path) -> PlannerConfig:
     if f.has("scenario"):
         scenario_path = config_path.parent / f.string("scenario")
         s = load_scenario(scenario_path)  # its own errors name the scenario file
-        base = PlannerConfig(s.rules, s.planner, s.speed_mps, s.area_half_width_km, s.altitude_m)
+        base = PlannerConfig(
+            s.rules, s.planner, s.speed_mps, s.area_half_width_km, s.altitude_m,
+            turn_rate_dps=s.turn_rate_dps,
+        )  # fmt: skip
     else:
+        speed = f.number("speed_mps", lo=0.0, lo_open=True, hi=2000.0)
         base = PlannerConfig(
             Rules(),
             PlannerParams(),
-            speed_mps=f.number("speed_mps", lo=0.0, lo_open=True, hi=2000.0),
+            speed_mps=speed,
             area_half_width_km=f.number("area_half_width_km", lo=0.0, lo_open=True, hi=1000.0),
             altitude_m=f.number("altitude_m", lo=0.0, hi=20000.0),
+            turn_rate_dps=default_turn_rate_dps(Rules(), speed),
         )
     rules = read_rules(f.section("rules")) if f.has("rules") else base.rules
     params = read_planner_params(f.section("params")) if f.has("params") else base.params
@@ -273,6 +285,7 @@ def _read_planner(f: Fields, config_path: Path) -> PlannerConfig:
         cycle_timeout_s=f.number("cycle_timeout_s", lo=0.0, lo_open=True, hi=600.0)
         if f.has("cycle_timeout_s")
         else None,
+        turn_rate_dps=f.number("turn_rate_dps", base.turn_rate_dps, lo=0.0, lo_open=True, hi=360.0),
     )
     f.reject_unknown()
     return planner
@@ -296,12 +309,18 @@ def _read_signing(f: Fields, config_path: Path) -> Signing | None:
 
 
 def _read_tracks(f: Fields) -> TrackLimits:
+    if f.has("enemy_extrapolate_s"):
+        raise f.error(
+            "enemy_extrapolate_s",
+            "replaced by enemy_fresh_s and enemy_coast_s: a silent enemy is no longer dropped "
+            "(it coasts, then is held as a lost track)",
+        )
     d = TrackLimits()
+    fresh = f.number("enemy_fresh_s", d.enemy_fresh_s, lo=0.0, lo_open=True, hi=60.0)
     limits = TrackLimits(
         own_silent_s=f.number("own_silent_s", d.own_silent_s, lo=0.1, hi=600.0),
-        enemy_extrapolate_s=f.number(
-            "enemy_extrapolate_s", d.enemy_extrapolate_s, lo=0.0, hi=600.0
-        ),
+        enemy_fresh_s=fresh,
+        enemy_coast_s=f.number("enemy_coast_s", d.enemy_coast_s, lo=fresh, hi=600.0),
         max_speed_mps=f.number("max_speed_mps", d.max_speed_mps, lo=1.0, hi=10000.0),
     )
     f.reject_unknown()

@@ -249,13 +249,17 @@ async def run_demo(options: DemoOptions) -> dict[str, Any]:
             key_file = Path(tmp) / "signing.key"
             config = replace(config, signing=Signing(write_key(key_file), require=True))
             extra += ["--signing-key", str(key_file)]
-        sitl = await SitlProcess.start(
-            options.scenario, [port], options.speed, options.profile, truth, options.seed, extra
-        )
+        # The daemon first: its planner processes take seconds to start and warm up, and the
+        # vehicles would fly on without a mission (at the sim's speed-up) meanwhile.
         service = Service(config, on_cycle=progress)
+        await service.start()
+        sitl: SitlProcess | None = None
         stopped_by = "referee"
         try:
-            await service.start()
+            sitl = await SitlProcess.start(
+                options.scenario, [port], options.speed, options.profile, truth, options.seed,
+                extra,
+            )  # fmt: skip
             stop = asyncio.Event()
             runner = asyncio.create_task(service.run(stop))
             limit = time.monotonic() + scenario.max_time_s / options.speed + 30.0
@@ -275,7 +279,8 @@ async def run_demo(options: DemoOptions) -> dict[str, Any]:
             link_status = service.status()
         finally:
             await service.stop()
-            await sitl.stop()
+            if sitl is not None:
+                await sitl.stop()
         summary = _summary(options, scenario, truth, cycles, loop_block, stopped_by, algo)
         summary.update(_reliability(options, link_status))
         return summary

@@ -23,7 +23,6 @@ planned seconds stale. A child not ready within ``restart_timeout_s`` is killed
 
 from __future__ import annotations
 
-import contextlib
 import logging
 import multiprocessing as mp
 import threading
@@ -32,14 +31,18 @@ from dataclasses import dataclass
 from multiprocessing.connection import Connection
 from multiprocessing.process import BaseProcess
 
+from planner_service.config import PlannerConfig
 from planner_service.planning.rhc import CyclePlan, RhcPlanner
 from planner_service.planning.snapshot import EnemyState, OwnState, Snapshot
+from planner_service.runtime import tune_for_planning
 from swarm_common.scenario import PlannerParams, Rules
 
 log = logging.getLogger(__name__)
 
-START_TIMEOUT_S = 60.0
-"""The first start, before the daemon reports READY (systemd's TimeoutStartSec covers it)."""
+START_TIMEOUT_S = 180.0
+"""The first start, before the daemon reports READY (systemd's TimeoutStartSec covers it). On a
+cold kernel cache (a fresh install without ``planner-service compile``) the child compiles the
+cost kernels first: about 40 s on the shared 2-core machine."""
 RESTART_TIMEOUT_S = 30.0
 """A child started mid-engagement (spare or replacement) must say ready within this: imports and
 the warm-up plan measured 6.8-9.7 s on the shared 2-core machine at load 3-4 (0.9-2.7 s before
@@ -58,11 +61,17 @@ class PlannerSpec:
     speed_mps: float
     area_half_width_km: float
     seed: int
+    turn_rate_dps: float | None = None  # the vehicles'; None: the rules' default
+
+    @classmethod
+    def of(cls, p: PlannerConfig) -> PlannerSpec:
+        return cls(p.rules, p.params, p.speed_mps, p.area_half_width_km, p.seed, p.turn_rate_dps)
 
     def build(self) -> RhcPlanner:
         return RhcPlanner(
-            self.rules, self.params, self.speed_mps, self.area_half_width_km, seed=self.seed
-        )
+            self.rules, self.params, self.speed_mps, self.area_half_width_km, seed=self.seed,
+            turn_rate_dps=self.turn_rate_dps,
+        )  # fmt: skip
 
 
 class PlannerError(RuntimeError):
@@ -115,21 +124,28 @@ class PlannerStats:
     last_restart: PlannerRestart | None = None
 
 
-def _warm_up(spec: PlannerSpec) -> None:
-    """One throwaway plan of a made-up 2 v 2 before the child says it is ready: whatever a first
-    plan pays once (lazy imports, JIT caches: 1.1-1.7 s measured against 150 ms for the second
-    plan, in a child of this build) is paid before a cycle deadline runs, not inside the first
-    cycle's. The real planner is built afterwards, so its warm start is untouched."""
+def warm_up(spec: PlannerSpec, strict: bool = False) -> None:
+    """One throwaway plan of a made-up 2 v 2: whatever a first plan pays once (lazy imports,
+    loading or compiling the JIT kernels: 1.1-1.7 s from numba's cache, about 40 s without,
+    against 150 ms for the second plan) is paid before a cycle deadline runs, not inside the
+    first cycle's. A child does this before it says it is ready; ``planner-service compile``
+    does it ahead of the first start. The real planner is built afterwards, so its warm start
+    is untouched. ``strict``: raise what the plan raises (a child leaves that to the real
+    plans, which report it)."""
     h = spec.area_half_width_km / 2.0
     own = tuple(OwnState(f"w{i}", -h, y, 0.0, f"e{i}") for i, y in enumerate((-h / 4, h / 4)))
     enemies = tuple(EnemyState(f"e{i}", h, y) for i, y in enumerate((-h / 4, h / 4)))
-    with contextlib.suppress(Exception):  # a real plan reports its own errors
+    try:
         spec.build().step(Snapshot(0.0, own, enemies))
+    except Exception:
+        if strict:
+            raise
 
 
 def _serve(spec: PlannerSpec, conn: Connection) -> None:
     """Child process: plan every snapshot received until the pipe closes."""
-    _warm_up(spec)
+    tune_for_planning()
+    warm_up(spec)
     planner = spec.build()
     conn.send("ready")
     while True:
@@ -226,18 +242,23 @@ class PlannerProcess:
     # --- lifecycle -------------------------------------------------------------------------
 
     def start(self) -> None:
-        """Start the serving child and the spare (their imports run in parallel) and wait for
-        both (up to START_TIMEOUT_S); PlannerCrashed if the serving one does not come up."""
+        """Start the serving child, then the spare, and wait for each (up to START_TIMEOUT_S);
+        PlannerCrashed if the serving one does not come up. One after the other: a first start
+        on a cold kernel cache compiles for tens of seconds, and two children compiling at once
+        on a small companion computer would each take twice as long; the spare then loads what
+        the first compiled."""
         with self._lock:
             self._stopped = False
-            active, spare = self._spawn(), self._spawn()
-            self._starting = spare  # so that stop() can end it
+            active = self._spawn()
+            self._starting = active  # so that stop() can end it
         error = self._wait_ready(active, START_TIMEOUT_S)  # (killed on error)
         if error is not None:
-            spare.kill()
             with self._lock:
                 self._starting = None
             raise PlannerCrashed(f"the planning process did not start: {error}")
+        with self._lock:
+            spare = self._spawn()
+            self._starting = spare
         spare_error = self._wait_ready(spare, START_TIMEOUT_S)
         with self._lock:
             self._starting = None

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import functools
 import logging
 import signal
 import time
@@ -79,7 +80,9 @@ class CycleMetrics:
     violation: float | None
     done: tuple[str, ...]
     silent: tuple[str, ...]
-    dropped: tuple[str, ...]
+    coasting: tuple[str, ...]  # enemies silent beyond enemy_fresh_s, flown on
+    lost: tuple[str, ...]  # enemies silent beyond enemy_coast_s, held as no-go regions
+    operator: tuple[str, ...]  # UAVs the operator holds in another mode: not commanded
 
 
 @dataclass
@@ -116,7 +119,7 @@ class Service:
         p = c.planner
         period = c.dt_s / c.time_scale
         self.planner = PlannerProcess(
-            PlannerSpec(p.rules, p.params, p.speed_mps, p.area_half_width_km, seed=p.seed),
+            PlannerSpec.of(p),
             timeout_s=p.cycle_timeout_wall_s(c.dt_s, c.time_scale),
         )
         # Every link's mission timing: each transfer uses that of the link the vehicle is heard on
@@ -126,9 +129,12 @@ class Service:
                 u,
                 MissionClient(self.link, u.sysid, u.compid, c.links),
                 p.upload_tolerance_m / 1000.0,
+                may_upload=functools.partial(self.commanded, u.id),
             )
             for u in c.own
         }
+        self._operator_held: set[str] = set()
+        self.strikes_seen: dict[str, float] = {}  # UAV -> t_s its strike was seen (evidence)
         self.notifier = Notifier()
         # The longest gap between completed cycles around one planner fault: the last good cycle
         # began at most Δt before the faulty one, whose plan is cut off at the deadline T; the
@@ -280,8 +286,13 @@ class Service:
 
     # --- one cycle --------------------------------------------------------------------------
 
+    def commanded(self, uav_id: str) -> bool:
+        """Ours to upload to: its HEARTBEAT says it flies its mission (not the operator's)."""
+        return self.tracks.own_mode(uav_id) is None
+
     def take_snapshot(self) -> Snapshot:
-        """One instant of every track, with the engagement bookkeeping applied."""
+        """One instant of every track, with the engagement bookkeeping applied: a UAV is done
+        when its target is within strike range on fresh tracks of both (rhc.is_done)."""
         now = time.monotonic()
         t_s = (now - (self._t0 or now)) * self.config.time_scale
         snap, report = self.tracks.snapshot(now, t_s, self.done)
@@ -289,11 +300,24 @@ class Service:
         newly = {uid for uid in newly if is_done(_own(snap, uid), snap, self.config.planner.rules)}
         if newly:
             for uid in sorted(newly):
-                log.info("%s: done (target struck or gone) at t=%.1f s", uid, t_s)
+                log.info("%s: strike seen (target within strike range) at t=%.1f s", uid, t_s)
             self.done |= newly
+            self.strikes_seen.update(dict.fromkeys(newly, round(t_s, 2)))
             snap, report = self.tracks.snapshot(now, t_s, self.done)
+        self._note_operator(dict(report.operator), t_s)
         self._report = report
         return self._with_predictions(snap, now) if report.silent_own else snap
+
+    def _note_operator(self, held: dict[str, str], t_s: float) -> None:
+        """Log who the operator took and gave back; a vehicle given back gets a fresh mission."""
+        for uid in sorted(set(held) - self._operator_held):
+            log.warning(
+                "%s: operator: %s at t=%.1f s: no uploads, planned around", uid, held[uid], t_s
+            )
+        for uid in sorted(self._operator_held - set(held)):
+            log.warning("%s: back in its mission mode at t=%.1f s: planned again", uid, t_s)
+            self.uploaders[uid].resume()
+        self._operator_held = set(held)
 
     async def _cycle(self, k: int, deadline: float) -> None:
         loop = asyncio.get_running_loop()
@@ -351,7 +375,9 @@ class Service:
             violation=None if r is None else round(r.total_violation, 5),
             done=tuple(sorted(self.done)),
             silent=report.silent_own,
-            dropped=report.dropped_enemies,
+            coasting=report.coasting_enemies,
+            lost=report.lost_enemies,
+            operator=tuple(f"{u}:{m}" for u, m in report.operator),
         )
         self.cycles.append(metrics)
         self.cycle_count += 1
@@ -369,6 +395,9 @@ class Service:
         jobs, unchanged = [], 0
         for p in plan.plans:
             up = self.uploaders[p.id]
+            if not self.commanded(p.id):  # the operator took it while we planned
+                up.counters.withheld += 1
+                continue
             if up.unchanged(p.waypoints):
                 up.counters.skipped_unchanged += 1
                 unchanged += 1
@@ -428,6 +457,20 @@ class Service:
             "tracks_accepted": self.tracks.accepted,
             "tracks_rejected": dict(self.tracks.rejected),
             "done": sorted(self.done),
+            "strikes_seen": dict(self.strikes_seen),
+            "vehicles": {
+                u.id: {
+                    "mode": None
+                    if u.id not in self.tracks.modes
+                    else self.tracks.modes[u.id].mode.name,
+                    "operator": self.tracks.own_mode(u.id),  # None: ours to command
+                }
+                for u in self.config.own
+            },
+            "enemy_tracks": {
+                "coasting": list(self._report.coasting_enemies),
+                "lost": list(self._report.lost_enemies),
+            },
             "last_cycles": [asdict(m) for m in self.cycles],
             "uploads": {
                 uid: {**asdict(up.counters), "busy": up.busy, "last_error": up.last_error}

@@ -44,6 +44,15 @@ def status_text(s: dict[str, Any]) -> str:
         rejected = ", ".join(f"{k} {v}" for k, v in s["tracks_rejected"].items())
         lines.append(f"rejected reports: {rejected}")
     lines.append(f"done: {', '.join(s['done']) or '-'}")
+    for uid, v in s.get("vehicles", {}).items():
+        if v["operator"] is not None:
+            lines.append(f"  {uid:<8} operator: {v['operator']} (not commanded, planned around)")
+    enemy = s.get("enemy_tracks", {})
+    if enemy.get("coasting") or enemy.get("lost"):
+        lines.append(
+            f"silent enemies: coasting {', '.join(enemy['coasting']) or '-'}; lost "
+            f"{', '.join(enemy['lost']) or '-'}"
+        )
     lines.append("last cycles:")
     for c in s["last_cycles"][-5:]:
         up = "-" if c["upload_ms"] is None else f"{c['upload_ms']:.1f}"
@@ -58,7 +67,7 @@ def status_text(s: dict[str, Any]) -> str:
         lines.append(
             f"  {uid:<8} accepted {u['accepted']}, rejected {u['rejected']}, timeouts "
             f"{u['timeouts']}, superseded {u['superseded']}, unchanged {u['skipped_unchanged']}, "
-            f"retries {u['retries']}{error}"
+            f"withheld {u.get('withheld', 0)}, retries {u['retries']}{error}"
         )
     return "\n".join(lines)
 

@@ -1,5 +1,9 @@
 """One vehicle's uploads: at most one transfer in flight, a newer plan supersedes a queued one.
 
+Nothing goes up to a vehicle the planner does not command: ``may_upload`` (the vehicle is in its
+mission mode, not held by the operator) is asked again when each transfer is about to start,
+since a plan made while the vehicle was ours may be submitted after the operator took it over.
+
 Each job is MISSION_COUNT .. MISSION_ACK through the vehicle's MissionClient, then the first new
 waypoint made current. What the vehicle accepted is kept as the vehicle's ``MissionRecord`` (what
 ``planner-service missions`` shows); a plan whose waypoints all moved less than the tolerance since
@@ -13,6 +17,7 @@ import contextlib
 import logging
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from planner_service.config import OwnUavConfig
@@ -64,6 +69,7 @@ class UploadCounters:
     set_current_failed: int = 0
     retries: int = 0
     no_mission_reported: int = 0  # the vehicle said it holds nothing (rebooted): re-upload
+    withheld: int = 0  # plans not sent: the vehicle was the operator's by then
 
 
 @dataclass
@@ -82,6 +88,7 @@ class VehicleUploader:
     client: MissionClient
     tolerance_km: float
     counters: UploadCounters = field(default_factory=UploadCounters)
+    may_upload: Callable[[], bool] = lambda: True
     held: MissionRecord | None = None
     last_error: str = ""
     _sent: Waypoints | None = None  # last waypoints submitted and not failed
@@ -122,6 +129,11 @@ class VehicleUploader:
         self.held = None
         log.warning("%s: vehicle reports no mission; it will be uploaded again", self.uav.id)
 
+    def resume(self) -> None:
+        """Back under our command (mission mode again): the next plan goes up even if it did
+        not change, since the operator may have changed what the vehicle holds."""
+        self._sent = None
+
     def submit(self, job: UploadJob) -> None:
         if self._queued is not None:
             self.counters.superseded += 1
@@ -136,6 +148,11 @@ class VehicleUploader:
             self._wake.clear()
             job, self._queued = self._queued, None
             if job is None:
+                continue
+            if not self.may_upload():
+                self.counters.withheld += 1
+                self._sent = None
+                job.done.set_result(UploadOutcome(self.uav.id, "withheld", "operator's mode"))
                 continue
             self.busy = True
             try:

@@ -150,9 +150,10 @@ class TruthJudge:
                                        - math.atan2(b[1] - a[1], b[0] - a[0]))))
             for a, b, c in zip(items, items[1:], items[2:], strict=False)
         ]  # fmt: skip
-        if max(turns, default=0.0) > s["max_yaw_deg"] + YAW_TOLERANCE_DEG or min(
-            legs, default=math.inf
-        ) < s["min_segment_km"] - SEGMENT_TOLERANCE_KM:
+        if (
+            max(turns, default=0.0) > s["max_yaw_deg"] + YAW_TOLERANCE_DEG
+            or min(legs, default=math.inf) < s["min_segment_km"] - SEGMENT_TOLERANCE_KM
+        ):
             self.violations["yaw"] += 1
 
     def _constraints(self, st: _State) -> None:

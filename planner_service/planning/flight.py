@@ -84,8 +84,12 @@ TWO_PI = _f32(2 * math.pi)
 FOLD_SWEEP_RAD = _f32(0.5)
 """A sweep within this of a full turn is rounding of a waypoint straight ahead (real sweeps stay
 under about π plus the angle the waypoint lies behind): it is taken as 0."""
-ATAN = (_f32(8.05374449538e-2), _f32(-1.38776856032e-1), _f32(1.99777106478e-1),
-        _f32(-3.33329491539e-1))
+ATAN = (
+    _f32(8.05374449538e-2),
+    _f32(-1.38776856032e-1),
+    _f32(1.99777106478e-1),
+    _f32(-3.33329491539e-1),
+)
 """Cephes atanf on |x| <= tan(π/8): error 1.2e-7 rad over the whole circle."""
 
 
@@ -326,10 +330,12 @@ def fly_one(
     stations: FloatArray,
     k: FloatArray,
 ) -> dict[str, FloatArray]:
-    """``fly`` for one plan (offsets (N, m)), every output for candidate 0, in float64."""
+    """``fly`` for one plan (offsets (N, m)), every output for candidate 0. In the precision of
+    ``k`` (the cost's), so that the kernel is compiled once: float32 holds a position 10 km out
+    to 1 mm."""
     n_uavs, m = offsets.shape
     q, s = vertex_count(m), piece_count(m)
-    f = np.float64
+    f = k.dtype
     out = {
         "x": np.zeros((q, n_uavs, 1), f),
         "y": np.zeros((q, n_uavs, 1), f),
@@ -343,7 +349,7 @@ def fly_one(
         "judged": np.zeros((n_uavs, 1), f),
     }
     y = np.ascontiguousarray(np.asarray(offsets, f).T[:, :, None])
-    scratch = np.zeros((LEG_ROWS, 1))
+    scratch = np.zeros((LEG_ROWS, 1), f)
     fly(y, uav.astype(f), stations.astype(f), k.astype(f), *out.values(), scratch)  # type: ignore[call-arg]
     return {name: a[..., 0] for name, a in out.items()}
 

@@ -187,15 +187,14 @@ def _discs(
         [[e.id != u.target for e in live] + [True] * n_loiter for u in planned], dtype=bool
     )
     return Discs(
-        pos=np.array([[e.x_km, e.y_km] for e in live] + [[c.x_km, c.y_km] for c in loitering])
-        .reshape(-1, 2),
+        pos=np.array(
+            [[e.x_km, e.y_km] for e in live] + [[c.x_km, c.y_km] for c in loitering]
+        ).reshape(-1, 2),
         vel=np.array([*vel, *[(0.0, 0.0)] * n_loiter]).reshape(-1, 2),
         missile_km=np.concatenate(
             [rules.enemy_missile_range_km + params.threat_margin_km + grown, np.zeros(n_loiter)]
         ),
-        keepout_km=np.concatenate(
-            [np.zeros(n_live), [c.radius_km + keepout for c in loitering]]
-        ),
+        keepout_km=np.concatenate([np.zeros(n_live), [c.radius_km + keepout for c in loitering]]),
         threat_km=np.concatenate(
             [rules.threat_radius_km + params.threat_margin_km + grown, np.zeros(n_loiter)]
         ),

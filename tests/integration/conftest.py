@@ -38,27 +38,48 @@ async def sitl_and_daemon(
     config = config_for(
         scenario, ports[0], work / "control.sock", speed=speed, profile=profile, seed=1
     )
-    sitl = await SitlProcess.start(PAPER, ports, speed, profile, work / "truth.jsonl", 1)
+    # The daemon first (its planner processes take seconds to start), then the vehicles.
     service = Service(config)
+    await service.start()
+    sitl: SitlProcess | None = None
     stop = asyncio.Event()
     runner: asyncio.Task[None] | None = None
     try:
-        await service.start()
+        sitl = await SitlProcess.start(PAPER, ports, speed, profile, work / "truth.jsonl", 1)
         runner = asyncio.create_task(service.run(stop))
         yield sitl, service, ports, stop
     finally:
         stop.set()
         if runner is not None:
-            await runner
+            await asyncio.gather(runner, return_exceptions=True)
         await service.stop()
-        await sitl.stop()
+        if sitl is not None:
+            await sitl.stop()
+
+
+TEST_DEADLINE_S = 480.0
+"""No test here runs for more than about 2 minutes; one that hangs is stopped at this, with
+every task's stack on stderr, instead of holding CI until its own limit."""
 
 
 @pytest.fixture(autouse=True)
 async def no_leftover_tasks() -> AsyncIterator[None]:
-    """Fail a test that leaves tasks running behind it."""
+    """Fail a test that leaves tasks running behind it, or that runs past TEST_DEADLINE_S."""
+    expiry = asyncio.create_task(_expire(TEST_DEADLINE_S), name="test-deadline")
     yield
+    expiry.cancel()
+    await asyncio.gather(expiry, return_exceptions=True)
     await asyncio.sleep(0)
     me = asyncio.current_task()
     left = [t for t in asyncio.all_tasks() if t is not me and not t.done()]
     assert not left, f"tasks left running: {left}"
+
+
+async def _expire(after_s: float) -> None:
+    await asyncio.sleep(after_s)
+    me = asyncio.current_task()
+    print(f"test past its {after_s:g} s deadline; the tasks running:", file=sys.stderr)
+    for task in asyncio.all_tasks():
+        if task is not me:
+            task.print_stack(limit=12, file=sys.stderr)
+            task.cancel()

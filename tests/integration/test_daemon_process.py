@@ -52,7 +52,7 @@ def test_notify_watchdog_and_clean_stop(short_dir: Path, sig: signal.Signals) ->
             [*CLI, "run", "--config", str(config)], env=env, stderr=subprocess.PIPE, text=True
         )
         try:
-            receive(notify, "READY=1")
+            receive(notify, "READY=1", timeout=60.0)  # a cold kernel cache compiles first
             control = short_dir / "control.sock"
             mode = stat.S_IMODE(control.stat().st_mode)
             assert mode == 0o600, oct(mode)

@@ -52,7 +52,7 @@ def test_wild_values_are_rejected_and_counted(msg: Message, sysid: int, reason: 
     assert store.rejected == {reason: 1} and store.accepted == 0
 
 
-def test_snapshot_extrapolates_then_drops_and_marks_silent() -> None:
+def test_snapshot_extrapolates_coasts_then_holds_a_silent_enemy_never_dropping_it() -> None:
     config = replace(CONFIG, time_scale=2.0)
     store = TrackStore(config)
     for sysid in (1, 2, 3, 4, 101, 102, 103, 104):
@@ -60,14 +60,88 @@ def test_snapshot_extrapolates_then_drops_and_marks_silent() -> None:
     store.on_message(wire(adsb(0xE0A001), 1, 156), now=0.0)
     assert store.all_heard() and store.accepted == 9
     p = geo.to_local(geo.GeoPoint(47.40, 8.55, 1488.0), config.origin)
+    # 0.5 s wall at time scale 2: 1 vehicle second, still fresh.
+    snap, report = store.snapshot(now=0.5, t_s=1.0, done=set())
+    e0 = snap.enemy("ENEMY0")
+    assert e0 is not None and e0.fresh and e0.vx_kmps == pytest.approx(0.2)  # east, hdg 90
+    assert e0.x_km == pytest.approx(p.x_km + 0.2 * 1.0)
+    assert e0.uncertainty_km == pytest.approx(0.2 * 1.0)  # could have gone 200 m elsewhere
+    assert math.isclose(snap.own[0].heading_rad, 0.0, abs_tol=1e-9)  # east = 0 rad (paper)
+    # 2 s wall = 4 vehicle s: coasting, flown on, its uncertainty V x age.
     snap, report = store.snapshot(now=2.0, t_s=4.0, done=set())
     e0 = snap.enemy("ENEMY0")
-    assert e0 is not None and e0.vx_kmps == pytest.approx(0.2)  # 200 m/s east, from hdg 90
-    assert e0.x_km == pytest.approx(p.x_km + 0.2 * 2.0 * 2.0)  # 2 s wall at time scale 2
-    assert math.isclose(snap.own[0].heading_rad, 0.0, abs_tol=1e-9)  # east = 0 rad (paper)
-    assert report.extrapolated_enemies and not report.silent_own
-    snap, report = store.snapshot(now=6.0, t_s=12.0, done={"UAV0"})
+    assert e0 is not None and e0.track == "coasting" and e0.alive
+    assert e0.x_km == pytest.approx(p.x_km + 0.2 * 4.0)
+    assert e0.uncertainty_km == pytest.approx(0.8)
+    assert set(report.coasting_enemies) == {"ENEMY0", "ENEMY1", "ENEMY2", "ENEMY3"}
+    # Beyond enemy_coast_s (20 vehicle s): lost, held where predicted then, still a threat.
+    snap, report = store.snapshot(now=30.0, t_s=60.0, done={"UAV1"})
+    assert set(report.lost_enemies) == {"ENEMY0", "ENEMY2", "ENEMY3"}
     assert report.silent_own == ("UAV0", "UAV1", "UAV2", "UAV3")
-    assert not any(u.heard for u in snap.own) and snap.own[0].done
-    assert report.dropped_enemies == ("ENEMY0", "ENEMY1", "ENEMY2", "ENEMY3")
-    assert snap.enemies == ()
+    e0 = snap.enemy("ENEMY0")
+    assert e0 is not None and e0.track == "lost" and e0.alive and (e0.vx_kmps, e0.vy_kmps) == (0, 0)
+    assert e0.x_km == pytest.approx(p.x_km + 0.2 * 20.0)
+    assert e0.uncertainty_km == pytest.approx(0.2 * 20.0)
+    assert len(snap.enemies) == 4  # nobody dropped
+    # Only a strike seen makes an enemy not alive: UAV1's target, ENEMY1.
+    assert [e.id for e in snap.enemies if not e.alive] == ["ENEMY1"]
+
+
+def test_a_report_older_than_the_one_held_is_dropped() -> None:
+    store = TrackStore(CONFIG)
+
+    def report(boot_ms: int, lat: float, now: float) -> None:
+        msg = mavlink2.MAVLink_global_position_int_message(
+            boot_ms, to_deg_e7(lat), to_deg_e7(8.55), 1_488_000, 1_000_000, 0, 0, 0, 9000
+        )
+        store.on_message(wire(msg, 1), now=now)
+
+    report(10_000, 47.400, now=0.0)
+    report(9_900, 47.401, now=0.1)  # reordered behind the first: older, dropped
+    assert store.rejected["out_of_order"] == 1
+    assert store.own["UAV0"].heard_at == 0.0
+    report(10_100, 47.402, now=0.2)
+    assert store.own["UAV0"].heard_at == 0.2
+    report(300, 47.403, now=0.3)  # 9.8 s back: the vehicle rebooted, its clock starts anew
+    assert store.own["UAV0"].heard_at == 0.3 and store.rejected["out_of_order"] == 1
+    report(200, 47.404, now=0.4)  # and is ordered again from there
+    assert store.rejected["out_of_order"] == 2
+
+
+def test_adsb_age_is_its_tslc_and_older_reports_are_dropped() -> None:
+    store = TrackStore(CONFIG)
+
+    def report(tslc: int, now: float) -> None:
+        msg = mavlink2.MAVLink_adsb_vehicle_message(
+            0xE0A001, to_deg_e7(47.4), to_deg_e7(8.55), 1, 1_488_000, 9000, 20000, 0, b"E", 14,
+            tslc, 0x1FF, 0,
+        )  # fmt: skip
+        store.on_message(wire(msg, 1, 156), now=now)
+
+    report(tslc=3, now=10.0)
+    assert store.enemies["ENEMY0"].age_s(10.0) == pytest.approx(3.0)
+    report(tslc=5, now=10.5)  # last heard at 5.5: older than the report held (7.0)
+    assert store.rejected["out_of_order"] == 1 and store.enemies["ENEMY0"].heard_at == 7.0
+    report(tslc=0, now=11.0)
+    assert store.enemies["ENEMY0"].heard_at == 11.0
+
+
+def test_a_vehicle_is_commanded_only_in_its_mission_mode() -> None:
+    from swarm_common import flight_modes
+
+    store = TrackStore(CONFIG)
+    assert store.own_mode("UAV0") == "UNKNOWN"  # no HEARTBEAT yet: not known to be ours
+
+    def heartbeat(name: str, compid: int = 1) -> None:
+        base, custom = flight_modes.encode(mavlink2.MAV_AUTOPILOT_PX4, name)
+        msg = mavlink2.MAVLink_heartbeat_message(
+            mavlink2.MAV_TYPE_FIXED_WING, mavlink2.MAV_AUTOPILOT_PX4, base, custom, 4, 3
+        )
+        store.on_message(wire(msg, 1, compid), now=0.0)
+
+    heartbeat("MISSION")
+    assert store.own_mode("UAV0") is None
+    heartbeat("LOITER")
+    assert store.own_mode("UAV0") == "LOITER"
+    heartbeat("MISSION", compid=191)  # a companion computer's heartbeat is not the vehicle's
+    assert store.own_mode("UAV0") == "LOITER"
