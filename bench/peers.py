@@ -36,12 +36,13 @@ import numpy as np
 
 from planner_service.planning.equal_step import FloatArray
 from planner_service.planning.firefly import Objective
+from planner_service.planning.problem import N_TIERS
 
 INFEASIBLE_BASE = 1e6
 """Penalty floor for infeasible plans: above every feasible cost of this problem."""
 
 
-TIER_WEIGHTS = np.array([1e6, 1e4, 1e2, 1.0])
+TIER_WEIGHTS = 100.0 ** np.arange(N_TIERS - 1, -1, -1)
 """Violation tiers (most severe first) as one number for scalar optimisers: an approximation of
 our lexicographic order that holds while each tier's violation stays under 100."""
 

@@ -448,10 +448,10 @@ def feasibility(
         sub.objective, sub.dimension, sub.bound, np.random.default_rng(3000)
     )
     return {
-        "exists": r.violation == 0.0 or None,  # None: not shown either way
+        "exists": r.feasible or None,  # None: not shown either way
         "witness": f"ifa n={settings.population} it={settings.iterations}",
         "witness_cost": r.cost,
-        "witness_violation": r.violation,
+        "witness_violation": r.total_violation,
     }
 
 

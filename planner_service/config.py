@@ -86,6 +86,10 @@ class TrackLimits:
     # Vehicle seconds a silent enemy is flown on, its radius growing by V x age (4 km at 200
     # m/s); then it is lost: held where predicted as a no-go region, reported, never dropped.
     enemy_coast_s: float = 20.0
+    # Vehicle seconds the first plan waits for every vehicle to be heard; then it plans with
+    # what it has (at least one own UAV), naming the missing ones in every cycle's warning:
+    # a daemon (re)started after an enemy was struck never hears it, and waited for good.
+    first_reports_wait_s: float = 10.0
     max_speed_mps: float = 1000.0  # reports faster than this are wild values
 
 
@@ -321,6 +325,9 @@ def _read_tracks(f: Fields) -> TrackLimits:
         own_silent_s=f.number("own_silent_s", d.own_silent_s, lo=0.1, hi=600.0),
         enemy_fresh_s=fresh,
         enemy_coast_s=f.number("enemy_coast_s", d.enemy_coast_s, lo=fresh, hi=600.0),
+        first_reports_wait_s=f.number(
+            "first_reports_wait_s", d.first_reports_wait_s, lo=0.0, hi=3600.0
+        ),
         max_speed_mps=f.number("max_speed_mps", d.max_speed_mps, lo=1.0, hi=10000.0),
     )
     f.reject_unknown()

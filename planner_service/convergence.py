@@ -2,7 +2,9 @@
 
 Each seed runs the optimiser once on the same subproblem, from random fireflies only (no warm
 start: there is no previous cycle at t = 0), and records the best-so-far cost and violation
-after every iteration.
+after every iteration. The subproblem is the paper's: the escape constraint (ours, not the
+paper's; ``planner.escape_s``) is left out, since Figure 7 compares the optimisers on eq. 9-13.
+With it (15 s) the improved FA from random fireflies still ends feasible in 7 of 8 seeds.
 """
 
 from __future__ import annotations
@@ -74,7 +76,7 @@ def run_convergence(
     progress: Callable[[str], None] | None = None,
 ) -> ConvergenceRun:
     """Optimise the t = 0 subproblem once per seed 1..seeds."""
-    params = replace(params, warm_start=False)
+    params = replace(params, warm_start=False, escape_s=0.0)
     snapshot = snapshot_of(World(scenario, seed=0))
     results = []
     for seed in range(1, seeds + 1):

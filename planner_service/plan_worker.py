@@ -45,8 +45,8 @@ cold kernel cache (a fresh install without ``planner-service compile``) the chil
 cost kernels first: about 40 s on the shared 2-core machine."""
 RESTART_TIMEOUT_S = 30.0
 """A child started mid-engagement (spare or replacement) must say ready within this: imports and
-the warm-up plan measured 6.8-9.7 s on the shared 2-core machine at load 3-4 (0.9-2.7 s before
-the planner's JIT-compiled cost); more than this is a hang of its own."""
+the warm-up plan take seconds on a loaded 2-core machine (docs/performance.md); more than this
+is a hang of its own. It loads the kernels its predecessor compiled."""
 REAP_TIMEOUT_S = 5.0
 """Joining a SIGKILLed child: the kernel ends it at once (stopped or not), so this never runs out
 in practice; it only keeps the wait bounded."""

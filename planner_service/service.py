@@ -11,7 +11,9 @@ Every Δt (wall clock ``dt_s / time_scale``) one cycle runs:
    first new waypoint current;
 5. per-cycle metrics: plan ms, upload ms, retries, bytes sent.
 A cycle that overruns Δt is logged and the next one starts at the next Δt boundary (the schedule is
-absolute, so it never drifts). Planning starts once every configured aircraft has been heard.
+absolute, so it never drifts). Planning starts once every configured aircraft has been heard, or
+after ``tracks.first_reports_wait_s`` with what has been (an enemy struck before a restart never
+reports again); those never heard are named in a warning whenever that set changes.
 
 The control socket serves ``status`` and ``missions`` as JSON; systemd is told READY/WATCHDOG/
 STOPPING when ``NOTIFY_SOCKET`` is set.
@@ -134,6 +136,7 @@ class Service:
             for u in c.own
         }
         self._operator_held: set[str] = set()
+        self.infeasible_cycles = 0  # cycles whose best plan broke a constraint (still flown)
         self.strikes_seen: dict[str, float] = {}  # UAV -> t_s its strike was seen (evidence)
         self.notifier = Notifier()
         # The longest gap between completed cycles around one planner fault: the last good cycle
@@ -239,8 +242,16 @@ class Service:
                 k += 1
 
     async def _wait_for_tracks(self, stop: asyncio.Event) -> None:
-        last_log = time.monotonic()
+        """Until every vehicle is heard, or ``tracks.first_reports_wait_s`` has passed with at
+        least one own UAV heard: then the first plan goes ahead without the missing ones."""
+        started = last_log = time.monotonic()
+        wait_s = self.config.tracks.first_reports_wait_s / self.config.time_scale
         while not stop.is_set() and not self.tracks.all_heard():
+            if time.monotonic() - started >= wait_s and self.tracks.own:
+                _, report = self.tracks.snapshot(time.monotonic(), 0.0, self.done)
+                log.warning("planning without first reports from %s (waited %.0f s)",
+                            ", ".join(report.never_heard), time.monotonic() - started)  # fmt: skip
+                return
             with contextlib.suppress(TimeoutError):
                 await asyncio.wait_for(stop.wait(), 0.1)
             if time.monotonic() - last_log >= WAIT_LOG_EVERY_S:
@@ -286,6 +297,14 @@ class Service:
 
     # --- one cycle --------------------------------------------------------------------------
 
+    def _note_infeasible(self, k: int, plan: CyclePlan) -> None:
+        """Counted and logged: the plan is the least violating one found, and is flown."""
+        self.infeasible_cycles += 1
+        worst = None if plan.breakdown is None else plan.breakdown.worst
+        if worst is not None:
+            log.warning("cycle %d (t=%.1f s): no feasible plan found: %s violated by %.3f",
+                        k, plan.t_s, worst[0], worst[1])  # fmt: skip
+
     def commanded(self, uav_id: str) -> bool:
         """Ours to upload to: its HEARTBEAT says it flies its mission (not the operator's)."""
         return self.tracks.own_mode(uav_id) is None
@@ -305,6 +324,9 @@ class Service:
             self.strikes_seen.update(dict.fromkeys(newly, round(t_s, 2)))
             snap, report = self.tracks.snapshot(now, t_s, self.done)
         self._note_operator(dict(report.operator), t_s)
+        if report.never_heard != self._report.never_heard:
+            log.warning("never heard: %s (planned without them; a UAV hunting one is held)",
+                        ", ".join(report.never_heard) or "none now")  # fmt: skip
         self._report = report
         return self._with_predictions(snap, now) if report.silent_own else snap
 
@@ -343,6 +365,8 @@ class Service:
             return
         plan_ms = (time.perf_counter() - t_plan) * 1000.0
         self.last_plan = plan
+        if not plan.feasible:
+            self._note_infeasible(k, plan)
         jobs, unchanged = self._submit(k, plan, started_unix)
         t_up = time.perf_counter()
         outcomes: list[UploadOutcome] = []
@@ -422,6 +446,7 @@ class Service:
             "autopilot_flavour": self.config.autopilot_flavour,
             "cycles_run": self.cycle_count,
             "overruns": self.overruns,
+            "infeasible_cycles": self.infeasible_cycles,
             "loop_max_block_ms": round(self.probe.max_block_ms, 2),
             "signing": None
             if self.config.signing is None

@@ -13,7 +13,6 @@ the last one sent is not uploaded again, because on a 57600-baud radio a re-uplo
 from __future__ import annotations
 
 import asyncio
-import contextlib
 import logging
 import math
 import time
@@ -30,6 +29,9 @@ from planner_service.mavlink.mission_client import (
 )
 
 log = logging.getLogger(__name__)
+
+STOP_RETRY_S = 0.1
+"""How long ``stop`` waits for the uploader after each cancellation before cancelling again."""
 
 Waypoints = tuple[tuple[float, float], ...]
 
@@ -101,11 +103,17 @@ class VehicleUploader:
         self._task = asyncio.create_task(self._run(), name=f"uploader-{self.uav.id}")
 
     async def stop(self) -> None:
-        if self._task is not None:
-            self._task.cancel()
-            with contextlib.suppress(asyncio.CancelledError):
-                await self._task
-            self._task = None
+        """Cancel the uploader and wait for its end. Cancelled again until it ends: Python
+        3.11's ``asyncio.wait_for`` (MissionClient's waits) swallows a cancellation that comes
+        as the awaited message does, and the task then went on to wait for the next job, so
+        ``Service.stop`` hung for good. ``asyncio.wait`` neither raises our task's
+        cancellation nor swallows a cancellation of this coroutine itself."""
+        task, self._task = self._task, None
+        while task is not None and not task.done():
+            task.cancel()
+            await asyncio.wait({task}, timeout=STOP_RETRY_S)
+        if task is not None and not task.cancelled() and task.exception() is not None:
+            log.error("%s: uploader failed: %r", self.uav.id, task.exception())
         if self._queued is not None and not self._queued.done.done():
             self._queued.done.cancel()
 

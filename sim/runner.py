@@ -31,6 +31,8 @@ log = logging.getLogger(__name__)
 
 PROTOCOL_POLL_S = 0.02
 """Wall-clock period of the mission-protocol timers (retries are 250 ms and up)."""
+BEHIND_WARN_S = 2.0
+"""Wall seconds behind its schedule at which the sim says it cannot keep its ``--speed``."""
 
 
 @dataclass(frozen=True)
@@ -90,6 +92,7 @@ class Sim:
             self.world.enemies, s, config.enemy_feed, self.links, config.signing
         )
         self.tick = 0
+        self.behind_warned = False
 
     def _radio(self, sysid: int) -> GatedTransmit:
         """A vehicle's transmitter, silent while one of its dropouts lasts."""
@@ -126,6 +129,11 @@ class Sim:
             if duration is not None and self.world.t + 1e-9 >= duration:
                 return
             deadline = start + (self.tick + 1) * period
+            behind = loop.time() - deadline
+            if behind > BEHIND_WARN_S and not self.behind_warned:
+                self.behind_warned = True  # once: the run goes on, slower than asked
+                log.warning("the sim cannot keep --speed %g: %.1f s behind real time",
+                            self.config.speed, behind)  # fmt: skip
             await asyncio.sleep(max(0.0, deadline - loop.time()))
             if stop.is_set():
                 return

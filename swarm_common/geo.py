@@ -2,9 +2,13 @@
 
 The planning frame is the paper's: a flat local East-North-Up frame in km whose origin is the
 scenario's geodetic origin (x east, y north). Aircraft fly at a height ``up_m`` above that origin.
-Every conversion goes through pymap3d's ENU functions with the same ``up_m`` both ways, so a
-position survives the round trip exactly (to the float precision), and any client that converts the
-reported lat/lon/alt back with pymap3d gets the same x/y.
+The conversions are pymap3d's ENU functions with the same ``up_m`` both ways, except the last
+step of local -> WGS84: pymap3d's ``ecef2geodetic`` costs 0.34-0.6 ms a call on scalars (numpy
+overhead), which at 8 aircraft and 10 Hz held the SITL below 15x real time and starved its mission
+protocol. Heikkinen's closed form (``_ecef_to_geodetic``) takes a few microseconds and agrees
+with pymap3d to 1e-10 deg and 10 micrometres (tests/unit/test_geo.py), so a position survives the
+round trip to well under a millimetre, and any client that converts the reported lat/lon/alt back
+with pymap3d gets the same x/y.
 
 Headings: the paper measures counter-clockwise from +x (east) in radians; MAVLink ``hdg`` and
 ADSB_VEHICLE ``heading`` are clockwise from north in centidegrees (common.xml). The conversion
@@ -41,12 +45,45 @@ class LocalPoint:
     up_m: float = 0.0
 
 
+# WGS84 (pymap3d's default ellipsoid).
+_A = 6378137.0
+_F = 1.0 / 298.257223563
+_B = _A * (1.0 - _F)
+_E2 = 1.0 - (_B / _A) ** 2  # first eccentricity squared
+_EP2 = (_A / _B) ** 2 - 1.0  # second eccentricity squared
+
+
 def to_geodetic(p: LocalPoint, origin: GeoOrigin) -> GeoPoint:
     """Local ENU (km, km, m) -> WGS84."""
-    lat, lon, alt = pymap3d.enu2geodetic(
+    x, y, z = pymap3d.enu2ecef(
         p.x_km * 1000.0, p.y_km * 1000.0, p.up_m, origin.lat_deg, origin.lon_deg, origin.alt_m
     )
-    return GeoPoint(float(lat), float(lon), float(alt))
+    return _ecef_to_geodetic(float(x), float(y), float(z))
+
+
+def _ecef_to_geodetic(x: float, y: float, z: float) -> GeoPoint:
+    """ECEF metres -> WGS84, Heikkinen's exact closed form (Heikkinen 1982; Zhu 1994, eq. 1-13):
+    no iteration, valid everywhere except within metres of the Earth's centre."""
+    r2 = x * x + y * y
+    r = math.sqrt(r2)
+    z2 = z * z
+    f = 54.0 * _B * _B * z2
+    g = r2 + (1.0 - _E2) * z2 - _E2 * (_A * _A - _B * _B)
+    c = _E2 * _E2 * f * r2 / (g * g * g)
+    s = (1.0 + c + math.sqrt(c * c + 2.0 * c)) ** (1.0 / 3.0)
+    k = s + 1.0 + 1.0 / s
+    big_p = f / (3.0 * k * k * g * g)
+    q = math.sqrt(1.0 + 2.0 * _E2 * _E2 * big_p)
+    r0 = -(big_p * _E2 * r) / (1.0 + q) + math.sqrt(
+        max(0.0, 0.5 * _A * _A * (1.0 + 1.0 / q) - big_p * (1.0 - _E2) * z2 / (q * (1.0 + q))
+            - 0.5 * big_p * r2)
+    )  # fmt: skip
+    u = math.hypot(r - _E2 * r0, z)
+    v = math.sqrt((r - _E2 * r0) ** 2 + (1.0 - _E2) * z2)
+    z0 = _B * _B * z / (_A * v)
+    alt = u * (1.0 - _B * _B / (_A * v))
+    lat = math.atan2(z + _EP2 * z0, r)
+    return GeoPoint(math.degrees(lat), math.degrees(math.atan2(y, x)), alt)
 
 
 def to_local(g: GeoPoint, origin: GeoOrigin) -> LocalPoint:

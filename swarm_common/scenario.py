@@ -92,7 +92,9 @@ class PlannerParams:
     separation_margin_km: float = 0.1
     # For this many seconds of each plan the UAV must stay beyond an enemy's missile range of
     # wherever that enemy could be if it turned toward it now (planning/terms.escape_term).
-    escape_s: float = 4.0
+    # None: the time the vehicle takes to turn half a circle (15 s at 12 deg/s), after which it
+    # flies away from the enemy and one no faster than itself closes no more.
+    escape_s: float | None = None
     hold_when_done: bool = True  # a UAV whose strike is done is planned to a holding point
     holding_radius_km: float = 5.0
     holding_margin_km: float = 2.0  # holding points are kept this far inside the area
@@ -277,7 +279,7 @@ def _read_planner(f: Fields) -> PlannerParams:
         separation_margin_km=f.number(
             "separation_margin_km", d.separation_margin_km, lo=0.0, hi=10.0
         ),
-        escape_s=f.number("escape_s", d.escape_s, lo=0.0, hi=60.0),
+        escape_s=f.number("escape_s", lo=0.0, hi=60.0) if f.has("escape_s") else None,
         hold_when_done=f.boolean("hold_when_done", d.hold_when_done),
         holding_radius_km=f.number("holding_radius_km", d.holding_radius_km, lo=0.0, lo_open=True),
         holding_margin_km=f.number("holding_margin_km", d.holding_margin_km, lo=0.0),

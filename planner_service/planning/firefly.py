@@ -149,7 +149,7 @@ def crowded_subgroups(sq_dist: FloatArray, d_near: float, fraction: float) -> np
     itself = near.diagonal()
     if np.count_nonzero(near) - np.count_nonzero(itself) <= limit:
         return np.zeros(n, dtype=bool)
-    # Counting by products with float32 0/1 (exact up to 2^24) is 2-3x faster than reductions.
+    # Counted by products with float32 0/1 (exact up to 2^24): faster than reductions.
     adjacent = near.astype(np.float32)
     crowded = adjacent @ np.ones(n, dtype=np.float32) - itself > limit
     if not crowded.any():

@@ -67,8 +67,8 @@ K_SPEED, K_RADIUS, K_HORIZON, K_MAX_YAW, K_MIN_SEGMENT, K_MIN_SEPARATION = range
 K_HALF_WIDTH, K_W_YAW, K_W_LENGTH, K_W_THREAT, K_W_SEPARATION, K_AFTER_STRIKE = range(6, 12)
 N_SCALARS = 12
 # Compile-time constants of the kernels. Clamps against a run-time value stop the compiler
-# from vectorising a loop over the candidates (a 4-8x slower kernel, measured), so the fixed
-# bounds are constants; float32 constants keep float32 arithmetic float32.
+# from vectorising a loop over the candidates (docs/performance.md), so the fixed bounds are
+# constants; float32 constants keep float32 arithmetic float32.
 
 
 def _f32(x: float) -> float:

@@ -3,11 +3,9 @@
 Every cost evaluation allocates and frees numpy temporaries, 101 times a cycle. With glibc's
 defaults, free() hands the top of the heap back to the kernel as soon as more than
 M_TRIM_THRESHOLD (128 KiB) is free, and blocks above M_MMAP_THRESHOLD are fresh mmaps, so the
-next evaluation faults every page back in. Measured (``tests/unit/test_heap.py`` counts the
-faults): one 16 v 16 cycle took 79,000 page faults and 215 ms, with the thresholds raised none
-and 134 ms; 32 v 32 491 -> 311 ms; 4 v 4 little since its temporaries are small (and a quarter
-of the cycle before the cost evaluation wrote into per-problem scratch buffers). Raising
-M_TRIM_THRESHOLD also freezes M_MMAP_THRESHOLD at 128 KiB, so that one is raised too.
+next evaluation faults every page back in (``tests/unit/test_heap.py`` counts the faults; the
+figures are in ``docs/performance.md``). Raising M_TRIM_THRESHOLD also freezes
+M_MMAP_THRESHOLD at 128 KiB, so that one is raised too.
 
 The cost is that the process keeps up to ``RETAINED_BYTES`` of freed memory mapped.
 """

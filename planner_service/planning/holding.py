@@ -3,7 +3,9 @@
 Flying straight on after its strike takes a UAV out of the area, and flying home takes it
 across enemies that are still fighting. Instead it is planned toward the best of K points on a
 circle of radius L around it that lie ``margin`` inside the area, preferring those no more than
-60 deg off its heading, then 90 deg (a U-turn takes 15 s at 12 deg/s): the one whose straight
+60 deg off its heading, then those an equal-step path can reach within eq. 1 (``spread_rad``:
+the turn spread evenly over the turn at O and the m waypoints, (m + 2) / 2 x max_yaw, 90 deg for
+m = 4 at 30 deg), then 90 deg (a U-turn takes 15 s at 12 deg/s): the one whose straight
 leg keeps the largest closest approach to every live enemy flying on at constant velocity.
 Since the point is always L ahead and never on the area's edge, a UAV nearing the edge finds
 no point ahead and turns back in good time, flying a racetrack inside the area. The path there
@@ -17,7 +19,9 @@ from collections.abc import Sequence
 
 from planner_service.planning.snapshot import EnemyState
 
-DIRECTIONS = 16
+DIRECTIONS = 72
+"""Every 5 deg: near the area's edge the flyable directions are a narrow fan (at 16 directions a
+UAV 3.2 km from the edge and heading at it found none, and was sent 91 deg off its heading)."""
 AHEAD_RAD = math.radians(60.0)
 """Points this far off the heading come first: a path there can spread its turn over the
 waypoints within eq. 1's 30 deg each (about 2 x 60 / (m + 1) = 24 deg for m = 4), and the
@@ -31,14 +35,27 @@ def holding_point(
     speed_kmps: float,
     radius_km: float,
     half_width_km: float,
+    spread_rad: float = math.pi / 2,
+    companions: Sequence[EnemyState] = (),
+    spacing_km: float = 0.0,
 ) -> tuple[float, float]:
-    """The candidate point whose leg stays furthest from the live enemies."""
+    """The candidate point whose leg stays furthest from the live enemies. Candidates whose leg
+    comes within ``spacing_km`` of a companion (another own UAV, flying on at its velocity)
+    are left out while any other remains: two UAVs done near each other were sent to points
+    500 m apart, and only bending their paths past eq. 1 kept them d_min apart."""
     live = [e for e in enemies if e.alive]
     around = [_candidate(position, radius_km, k) for k in range(DIRECTIONS)]
     inside = [c for c in around if max(abs(c[0]), abs(c[1])) <= half_width_km]
+    spaced = [
+        c
+        for c in inside
+        if all(_leg_cpa(position, c, speed_kmps, o) >= spacing_km for o in companions)
+    ]
+    inside = spaced or inside
     ahead = [c for c in inside if _off_heading(position, c, heading_rad) <= AHEAD_RAD]
+    flyable = [c for c in inside if _off_heading(position, c, heading_rad) <= spread_rad]
     abeam = [c for c in inside if _off_heading(position, c, heading_rad) <= math.pi / 2]
-    pool = ahead or abeam or inside or [_clamp(c, half_width_km) for c in around]
+    pool = ahead or flyable or abeam or inside or [_clamp(c, half_width_km) for c in around]
     best, best_clearance = position, -math.inf
     for point in pool:
         clearance = min((_leg_cpa(position, point, speed_kmps, e) for e in live), default=math.inf)

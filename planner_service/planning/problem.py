@@ -27,11 +27,13 @@ import numpy as np
 
 from planner_service.planning.equal_step import BoolArray, EqualStepFrame, FloatArray
 
-TIER_NAMES = ("reach+missile", "separation", "threat+area", "turn+segment")
-"""Constraint tiers, most severe first (Deb's rule applied tier by tier): a plan that can not be
-flown as modelled or enters a missile range, then own separation, then eq. 5's threat radius and
-the area, then the turn and minimum-segment limits that the vehicle absorbs by turning later."""
-TIER_CRITICAL, TIER_SEPARATION, TIER_THREAT, TIER_TURN = range(4)
+TIER_NAMES = ("reach+missile", "separation", "escape", "threat+area", "turn+segment")
+"""Constraint tiers, most severe first (Deb's rule applied tier by tier), in the order of what
+they cost in flight: a plan that can not be flown as modelled or enters a missile range (a loss,
+as predicted), then own separation (d_min broken, as flown), then no escape from an enemy that
+would turn toward the UAV now (a loss, if it did), then eq. 5's threat radius and the area,
+then the turn and minimum-segment limits that the vehicle absorbs by turning later."""
+TIER_CRITICAL, TIER_SEPARATION, TIER_ESCAPE, TIER_THREAT, TIER_TURN = range(5)
 N_TIERS = len(TIER_NAMES)
 
 

@@ -15,6 +15,7 @@ keep their separation from them (they fly straight on, as far as we know).
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -102,6 +103,12 @@ def turn_radius_km(speed_kmps: float, turn_rate_dps: float) -> float:
     return speed_kmps / math.radians(turn_rate_dps)
 
 
+def escape_time_s(params: PlannerParams, turn_rate_dps: float) -> float:
+    """``planner.escape_s``, or by default the time to turn half a circle: a UAV pointed at an
+    enemy that turns toward it can be flying away from it by then (terms.escape_term)."""
+    return params.escape_s if params.escape_s is not None else 180.0 / turn_rate_dps
+
+
 def build_problem(
     snapshot: Snapshot,
     planned: list[OwnState],
@@ -116,12 +123,12 @@ def build_problem(
     off their targets (planned to a holding point) this cycle."""
     rate = turn_rate_dps or default_turn_rate_dps(rules, speed_kmps * 1000.0)
     origin = np.array([[u.x_km, u.y_km] for u in planned])
-    target = np.array(
-        [
-            aim_for(u, snapshot, rules, params, speed_kmps, area_half_width_km, u.id in holding)
-            for u in planned
-        ]
-    )
+    aims: list[tuple[float, float]] = []
+    for u in planned:
+        companions = _companions(u, planned, aims, speed_kmps)
+        aims.append(aim_for(u, snapshot, rules, params, speed_kmps, area_half_width_km,
+                            u.id in holding, companions))  # fmt: skip
+    target = np.array(aims)
     frame = EqualStepFrame.build(origin, target, params.waypoints, rules.min_segment_km)
     others = [u for u in snapshot.own if u not in planned]
     return HorizonProblem(
@@ -141,7 +148,7 @@ def build_problem(
         lookahead_s=params.lookahead_s,
         threat_lookahead_s=params.threat_lookahead_s,
         offset_bound_km=params.offset_bound_km,
-        escape_s=params.escape_s,
+        escape_s=escape_time_s(params, rate),
         fixed=tuple(_fixed_track(u) for u in others if u.loiter is None),
         precision=params.precision,
         strike_target=np.array(
@@ -216,10 +223,12 @@ def aim_for(
     speed_kmps: float,
     area_half_width_km: float,
     hold: bool = False,
+    companions: Sequence[EnemyState] = (),
 ) -> tuple[float, float]:
     """The path's end point T for this UAV: its target now, or the intercept point; a holding
     point once its strike is done, while its target is not tracked (never heard, or lost), or
-    when ``hold`` (its approach is blocked this cycle)."""
+    when ``hold`` (its approach is blocked this cycle). A holding point keeps its leg clear of
+    the ``companions`` (the other planned UAVs, flying on to their own T)."""
     target = snapshot.enemy(uav.target)
     if target is None or _holds(uav, snapshot, rules, hold):
         return holding_point(
@@ -229,6 +238,9 @@ def aim_for(
             speed_kmps,
             params.holding_radius_km,
             area_half_width_km - params.holding_margin_km,
+            spread_rad=_spread_limit_rad(params.waypoints, rules.max_yaw_deg),
+            companions=companions,
+            spacing_km=2.0 * rules.min_separation_km,
         )
     if params.target_model == "current":
         return (target.x_km, target.y_km)
@@ -242,6 +254,25 @@ def aim_for(
         params.max_lead_s,
         aim_half_width=area_half_width_km - params.aim_margin_km,
     )
+
+
+def _companions(
+    uav: OwnState, planned: list[OwnState], aims: list[tuple[float, float]], speed_kmps: float
+) -> list[EnemyState]:
+    """The other planned UAVs as movers for ``holding_point``: those already given a T fly
+    toward it, the rest straight on along their heading."""
+    out = []
+    for i, u in enumerate(planned):
+        if u.id == uav.id:
+            continue
+        if i < len(aims):
+            dx, dy = aims[i][0] - u.x_km, aims[i][1] - u.y_km
+            heading = math.atan2(dy, dx) if math.hypot(dx, dy) > 1e-9 else u.heading_rad
+        else:
+            heading = u.heading_rad
+        vx, vy = speed_kmps * math.cos(heading), speed_kmps * math.sin(heading)
+        out.append(EnemyState(u.id, u.x_km, u.y_km, vx, vy))
+    return out
 
 
 def _fixed_track(u: OwnState) -> FixedTrack:
@@ -427,18 +458,45 @@ class RhcPlanner:
         self, problem: HorizonProblem, planned: list[OwnState], holding: frozenset[str]
     ) -> FloatArray | None:
         """Warm start (decision 11): last cycle's plans re-projected, the arcs from the heading
-        to T, the paths each vehicle flies by turning straight for its T, and the straight
-        paths."""
+        to T, the turns spread evenly over the waypoints, the paths each vehicle flies by
+        turning straight for its T, and the straight paths."""
         if not self.params.warm_start:
             return None
         frame = problem.frame
-        seeds = [_tangent_arc(problem), _turn_first(problem), np.zeros(frame.n_uavs * frame.m)]
+        seeds = [_tangent_arc(problem), _spread_turn(problem), _turn_first(problem),
+                 np.zeros(frame.n_uavs * frame.m)]  # fmt: skip
         previous = [self.warm_start.get((u.id, u.id in holding)) for u in planned]
         if all(p is not None for p in previous):
             seeds.insert(0, np.concatenate(
                 [frame.project_path(v, p) for v, p in enumerate(previous) if p is not None]
             ))  # fmt: skip
         return np.stack(seeds)
+
+
+def _spread_limit_rad(m: int, max_yaw_deg: float) -> float:
+    """The largest angle between heading and OT that a path of m waypoints turns within eq. 1:
+    the turn at O and the m turns between its m + 1 legs, equal (``_spread_turn``), less 1 deg."""
+    return math.radians((m + 2) / 2.0 * max_yaw_deg - 1.0)
+
+
+def _spread_turn(problem: HorizonProblem) -> FloatArray:
+    """Offsets whose legs turn the heading into OT evenly: leg i at b (m_v/2 - i) off OT, with
+    b = 2 phi / (m_v + 2) for phi between heading and OT, so the turn at O and each turn between
+    legs are all b, and the legs' lateral steps cancel by symmetry, ending on T. Eq. 1 holds
+    whenever phi <= (m_v + 2) / 2 x max_yaw: the seed for a heading far off the path."""
+    f = problem.frame
+    out = np.zeros((f.n_uavs, f.m))
+    theta = np.arctan2(f.sin, f.cos)
+    for v in range(f.n_uavs):
+        used = int(f.active[v].sum())
+        phi = (problem.heading_rad[v] - theta[v] + math.pi) % (2.0 * math.pi) - math.pi
+        if used == 0:
+            continue
+        b = 2.0 * phi / (used + 2)
+        legs = np.clip(b * (used / 2.0 - np.arange(used)), -1.4, 1.4)  # within 80 deg of OT
+        steps = np.diff(np.concatenate([[0.0], f.along[v, :used]]))
+        out[v, :used] = np.cumsum(steps * np.tan(legs))
+    return out.ravel()
 
 
 def _solo(problem: HorizonProblem, v: int) -> HorizonProblem:

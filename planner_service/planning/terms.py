@@ -45,7 +45,9 @@ from planner_service.planning.flight import (
     atan2,
 )
 from planner_service.planning.problem import (
+    N_TIERS,
     TIER_CRITICAL,
+    TIER_ESCAPE,
     TIER_SEPARATION,
     TIER_THREAT,
     TIER_TURN,
@@ -53,10 +55,7 @@ from planner_service.planning.problem import (
 
 ROW_NAMES = (
     "cost",
-    "tier0",
-    "tier1",
-    "tier2",
-    "tier3",
+    *(f"tier{i}" for i in range(N_TIERS)),
     # eq. 9's four weighted terms
     "yaw_cost",
     "length_cost",
@@ -112,7 +111,7 @@ class Constraint:
 CONSTRAINTS = (
     Constraint("reach", TIER_CRITICAL, R_REACH, "a waypoint cannot be flown to (turn circle)"),
     Constraint("missile", TIER_CRITICAL, R_MISSILE, "inside an enemy's missile range"),
-    Constraint("escape", TIER_CRITICAL, R_ESCAPE, "an enemy turning now could reach it"),
+    Constraint("escape", TIER_ESCAPE, R_ESCAPE, "an enemy turning now could reach it"),
     Constraint("separation", TIER_SEPARATION, R_SEPARATION, "own UAVs closer than d_min"),
     Constraint("keepout", TIER_SEPARATION, R_KEEPOUT, "inside a loitering aircraft's circle"),
     Constraint("threat", TIER_THREAT, R_THREAT, "inside a threat radius (eq. 5)"),

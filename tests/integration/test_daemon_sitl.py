@@ -35,10 +35,15 @@ async def test_engagement_completes_through_the_daemon(short_dir: Path) -> None:
             tail.poll()
         cycles = list(service.cycles)
         block_ms = service.probe.max_block_ms
+        infeasible = service.infeasible_cycles
     judgement = judge_truth(short_dir / "truth.jsonl")
     assert tail.end == "success"
     assert judgement.outcome == "success" and judgement.agrees_with_sim
-    assert sum(judgement.violations.values()) == 0 and not judgement.lost
+    v = judgement.violations
+    assert v["threat"] == v["separation"] == v["boundary"] == 0 and not judgement.lost
+    # Eq. 1-2 judged on every accepted mission: a plan breaking them may only come from a
+    # cycle the planner logged and counted as infeasible (a turn it could not keep).
+    assert v["yaw"] <= 4 * infeasible, (v, infeasible)
     assert all(c.failed == 0 for c in cycles)
     assert service.cycle_count >= 60  # ~100 s of engagement at Δt = 1 s of vehicle time
     assert block_ms < 100.0  # the plan runs off the loop (CI machines are noisy: loose bound)

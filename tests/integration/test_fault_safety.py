@@ -188,3 +188,44 @@ async def test_operator_loiter_is_respected_and_released(short_dir: Path) -> Non
     judged = judge_truth(short_dir / "truth.jsonl")
     assert judged.outcome == "success", judged
     assert not judged.lost and judged.violations["separation"] == 0, judged.violations
+
+
+async def test_a_daemon_started_after_an_enemy_fell_silent_still_plans(short_dir: Path) -> None:
+    """ENEMY3 (sysid 104) is never heard, as when the daemon (re)starts after that enemy was
+    struck and stopped reporting. After ``tracks.first_reports_wait_s`` the daemon plans with
+    what it has: every UAV gets a mission (UAV3, whose target was never heard, one to a holding
+    point), and nothing is struck on the silence."""
+    silence = SilenceSource(sysid=104, start_s=0.0, duration_s=1e9)
+    proxy = UdpProxy(("127.0.0.1", 0), drop=silence)
+    daemon_port = free_udp_port()
+    config = config_for(
+        load_scenario(PAPER), daemon_port, short_dir / "control.sock", speed=SPEED,
+        profile="ardupilot", seed=1,
+    )  # fmt: skip
+    service = Service(config, control=False)
+    await service.start()
+    stop = asyncio.Event()
+    runner = asyncio.create_task(service.run(stop))
+    sitl: SitlProcess | None = None
+    try:
+        proxy.target = ("127.0.0.1", daemon_port)
+        sitl = await SitlProcess.start(
+            PAPER, [await proxy.start()], SPEED, "ardupilot", short_dir / "truth.jsonl", 1, ()
+        )
+        wait_wall_s = config.tracks.first_reports_wait_s / SPEED
+        deadline = time.monotonic() + wait_wall_s + 20.0
+        while service.cycle_count < 5 and time.monotonic() < deadline:
+            await asyncio.sleep(0.1)
+        status = service.status()
+    finally:
+        stop.set()
+        await asyncio.gather(runner, return_exceptions=True)
+        await service.stop()
+        if sitl is not None:
+            await sitl.stop()
+        proxy.close()
+    assert silence.dropped > 0
+    assert service.cycle_count >= 5, "the daemon never planned"
+    uploads = status["uploads"]
+    assert all(uploads[u]["accepted"] > 0 for u in ("UAV0", "UAV1", "UAV2", "UAV3")), uploads
+    assert "UAV3" not in status["done"] and not status["strikes_seen"]

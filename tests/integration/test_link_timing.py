@@ -3,8 +3,9 @@
 The daemon (``Service``, in-process) has two ``udpin`` links with very different timing, a fast
 first one and a slow second one (``links[i].mission_timeout_s`` / ``retries`` of planner.yaml).
 A fake autopilot heard only on the second link never answers MISSION_COUNT; the daemon's re-sends
-of MISSION_COUNT and the time to give up must follow the second link's settings, while a vehicle
-never heard yet is served with the first link's. Real UDP on loopback, real MAVLink bytes; the
+of MISSION_COUNT and the time to give up must follow the second link's settings, and the first
+link's once the vehicle is heard there. A vehicle never heard (no HEARTBEAT, so not known to fly
+its mission) is not uploaded to at all. Real UDP on loopback, real MAVLink bytes; the
 uploads go through the daemon's own uploaders (the planner is not needed for this).
 """
 
@@ -22,6 +23,7 @@ from planner_service.demo import config_for, free_udp_port
 from planner_service.mavlink.mission_items import first_seq, mission_items
 from planner_service.service import Service
 from planner_service.uploader import UploadJob
+from swarm_common import flight_modes
 from swarm_common.mavlink import Decoder, Encoder, Message, mavlink2
 from swarm_common.scenario import load_scenario
 
@@ -31,7 +33,7 @@ PAPER = ROOT / "config" / "scenario-paper.yaml"
 FAST = (0.2, 0.1, 6)
 SLOW = (2.0, 1.0, 2)
 HEARD = "UAV0"  # heard on the second link only
-UNHEARD = "UAV1"  # never heard: the first link's timing applies
+UNHEARD = "UAV1"  # never heard: not commanded, nothing sent
 SLACK_S = 0.5  # asyncio and a loaded machine may wake a timer late, never early
 EARLY_S = 0.05  # but a datagram read late makes the next interval look short
 WAYPOINTS = ((-9.0, -9.0), (-8.0, -8.0), (-7.0, -7.0), (0.0, 0.0))
@@ -60,8 +62,10 @@ class Radio(asyncio.DatagramProtocol):
 
 
 def heartbeat() -> Message:
+    """A PX4 in MISSION mode: a vehicle the daemon commands (it withholds uploads otherwise)."""
+    base_mode, custom_mode = flight_modes.encode(flight_modes.PX4, "MISSION")
     return mavlink2.MAVLink_heartbeat_message(
-        mavlink2.MAV_TYPE_FIXED_WING, mavlink2.MAV_AUTOPILOT_PX4, 0, 0,
+        mavlink2.MAV_TYPE_FIXED_WING, flight_modes.PX4, base_mode, custom_mode,
         mavlink2.MAV_STATE_ACTIVE, 3,
     )  # fmt: skip
 
@@ -81,7 +85,7 @@ def upload_timeout_s(timing: LinkConfig) -> float:
     return (timing.retries + 1) * timing.mission_timeout_s
 
 
-async def unanswered_upload(service: Service, uid: str) -> float:
+async def unanswered_upload(service: Service, uid: str, expect: str = "timeout") -> float:
     """Submit one upload through the daemon's uploader; seconds until it gives up."""
     c = service.config
     items = mission_items(WAYPOINTS, c.origin, c.planner.altitude_m, c.home_at_seq0)
@@ -92,7 +96,7 @@ async def unanswered_upload(service: Service, uid: str) -> float:
     started = time.monotonic()
     service.uploaders[uid].submit(job)
     outcome = await asyncio.wait_for(job.done, 30.0)
-    assert outcome.status == "timeout", outcome
+    assert outcome.status == expect, outcome
     return time.monotonic() - started
 
 
@@ -129,7 +133,7 @@ async def test_a_vehicle_uses_the_timing_of_the_link_it_is_heard_on(short_dir: P
     try:
         await hear_on(service, radio, vehicle, ports[1], 1)
         slow_s, unheard_s = await asyncio.gather(
-            unanswered_upload(service, HEARD), unanswered_upload(service, UNHEARD)
+            unanswered_upload(service, HEARD), unanswered_upload(service, UNHEARD, "withheld")
         )
         on_slow = list(radio.counts.get(heard.sysid, []))
         # The vehicle moves to the first link: its next transfer follows it there.
@@ -140,5 +144,5 @@ async def test_a_vehicle_uses_the_timing_of_the_link_it_is_heard_on(short_dir: P
         transport.close()
     print()
     check("heard on the second link", on_slow, slow_s, slow)
-    check("never heard (sent on every link)", radio.counts.get(unheard.sysid, []), unheard_s, fast)
+    assert unheard_s < SLACK_S and not radio.counts.get(unheard.sysid), "never heard: withheld"
     check("then heard on the first link", radio.counts[heard.sysid][len(on_slow) :], moved_s, fast)

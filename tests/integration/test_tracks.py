@@ -9,7 +9,7 @@ import pytest
 
 from planner_service.config import load_config
 from planner_service.mavlink.tracks import TrackStore
-from swarm_common import geo
+from swarm_common import flight_modes, geo
 from swarm_common.mavlink import Decoder, Encoder, Message, mavlink2, to_deg_e7
 from tests.integration.conftest import ROOT
 
@@ -52,11 +52,21 @@ def test_wild_values_are_rejected_and_counted(msg: Message, sysid: int, reason: 
     assert store.rejected == {reason: 1} and store.accepted == 0
 
 
+def mission_heartbeat() -> Message:
+    base, custom = flight_modes.encode(mavlink2.MAV_AUTOPILOT_PX4, "MISSION")
+    return mavlink2.MAVLink_heartbeat_message(
+        mavlink2.MAV_TYPE_FIXED_WING, mavlink2.MAV_AUTOPILOT_PX4, base, custom, 4, 3
+    )
+
+
 def test_snapshot_extrapolates_coasts_then_holds_a_silent_enemy_never_dropping_it() -> None:
     config = replace(CONFIG, time_scale=2.0)
     store = TrackStore(config)
     for sysid in (1, 2, 3, 4, 101, 102, 103, 104):
         store.on_message(wire(gpi(), sysid), now=0.0)
+    assert not store.all_heard()  # own modes not known yet: no first plan
+    for sysid in (1, 2, 3, 4):
+        store.on_message(wire(mission_heartbeat(), sysid), now=0.0)
     store.on_message(wire(adsb(0xE0A001), 1, 156), now=0.0)
     assert store.all_heard() and store.accepted == 9
     p = geo.to_local(geo.GeoPoint(47.40, 8.55, 1488.0), config.origin)
@@ -127,8 +137,6 @@ def test_adsb_age_is_its_tslc_and_older_reports_are_dropped() -> None:
 
 
 def test_a_vehicle_is_commanded_only_in_its_mission_mode() -> None:
-    from swarm_common import flight_modes
-
     store = TrackStore(CONFIG)
     assert store.own_mode("UAV0") == "UNKNOWN"  # no HEARTBEAT yet: not known to be ours
 

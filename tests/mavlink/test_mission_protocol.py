@@ -243,7 +243,7 @@ async def test_ardupilot_keeps_flying_its_current_command(paper: Scenario) -> No
         mc = await mission_current(gcs)
         assert mc.seq == 3
         assert uav.current == 2 and uav.mission[2] == old_leg  # still the old target
-        assert uav.mission[3] != sim.vehicles[0]._item_to_km(mission("ardupilot", A)[4])
+        assert uav.mission[3] != sim.vehicles[0].item_km(mission("ardupilot", A)[4])
         # Told otherwise, it flies the new item.
         gcs.send(mavlink2.MAVLink_mission_set_current_message(UAV, 1, 3))
         await asyncio.sleep(0.2)

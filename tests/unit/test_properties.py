@@ -23,7 +23,7 @@ from hypothesis import strategies as st
 
 from planner_service.planning.cost import HorizonProblem, Limits, breakdown, evaluate
 from planner_service.planning.equal_step import EqualStepFrame
-from planner_service.planning.problem import Discs
+from planner_service.planning.problem import N_TIERS, Discs
 
 PROPERTY = settings(
     derandomize=True,
@@ -159,7 +159,7 @@ def test_waypoints_in_use_are_equal_steps(fm: tuple[EqualStepFrame, int]) -> Non
 def test_finite_inputs_give_finite_outputs(case: Case) -> None:
     population = np.stack([case.offsets, -case.offsets, np.zeros_like(case.offsets)])
     ev = evaluate(case.problem, population)
-    assert ev.cost.shape == (3,) and ev.violation.shape == (4, 3)
+    assert ev.cost.shape == (3,) and ev.violation.shape == (N_TIERS, 3)
     assert np.all(np.isfinite(ev.cost)) and np.all(np.isfinite(ev.violation))
     assert np.all(ev.violation >= 0.0)
     b = breakdown(case.problem, case.offsets)
