@@ -2,14 +2,15 @@
 
 Flying straight on after its strike takes a UAV out of the area, and flying home takes it
 across enemies that are still fighting. Instead it is planned toward the best of K points on a
-circle of radius L around it that lie ``margin`` inside the area, preferring those no more than
-60 deg off its heading, then those an equal-step path can reach within eq. 1 (``spread_rad``:
-the turn spread evenly over the turn at O and the m waypoints, (m + 2) / 2 x max_yaw, 90 deg for
-m = 4 at 30 deg), then 90 deg (a U-turn takes 15 s at 12 deg/s): the one whose straight
-leg keeps the largest closest approach to every live enemy flying on at constant velocity.
-Since the point is always L ahead and never on the area's edge, a UAV nearing the edge finds
-no point ahead and turns back in good time, flying a racetrack inside the area. The path there
-is then optimised under the same constraints as every other.
+circle of radius L around it that lie ``margin`` inside the area (``holding_point`` ranks them:
+clear of the live enemies first, then of the other UAVs, then near its heading, preferring
+those no more than 60 deg off, then those an equal-step path can reach within eq. 1
+(``spread_rad``: the turn spread evenly over the turn at O and the m waypoints,
+(m + 2) / 2 x max_yaw, 90 deg for m = 4 at 30 deg), then 90 deg (a U-turn takes 15 s at
+12 deg/s), then the largest clearance from the enemies). Since the point is always L ahead and
+never on the area's edge, a UAV nearing the edge finds no point ahead and turns back in good
+time, flying a racetrack inside the area. The path there is then optimised under the same
+constraints as every other.
 """
 
 from __future__ import annotations
@@ -38,30 +39,30 @@ def holding_point(
     spread_rad: float = math.pi / 2,
     companions: Sequence[EnemyState] = (),
     spacing_km: float = 0.0,
+    safe_km: float = 0.0,
 ) -> tuple[float, float]:
-    """The candidate point whose leg stays furthest from the live enemies. Candidates whose leg
-    comes within ``spacing_km`` of a companion (another own UAV, flying on at its velocity)
-    are left out while any other remains: two UAVs done near each other were sent to points
-    500 m apart, and only bending their paths past eq. 1 kept them d_min apart."""
+    """The best candidate, compared in the planner's order of what a miss costs in flight:
+    first how far its leg comes inside ``safe_km`` of a live enemy (flying on at constant
+    velocity), then how far inside ``spacing_km`` of a companion (another own UAV, flying on
+    at its velocity), then how far off the heading it lies (within 60 deg, within
+    ``spread_rad``, within 90 deg, beyond), then the largest clearance from the enemies. Two
+    UAVs done near each other were sent to points 500 m apart, and only bending their paths
+    past eq. 1 kept them d_min apart; spacing before enemies lost one UAV to a live enemy."""
     live = [e for e in enemies if e.alive]
     around = [_candidate(position, radius_km, k) for k in range(DIRECTIONS)]
     inside = [c for c in around if max(abs(c[0]), abs(c[1])) <= half_width_km]
-    spaced = [
-        c
-        for c in inside
-        if all(_leg_cpa(position, c, speed_kmps, o) >= spacing_km for o in companions)
-    ]
-    inside = spaced or inside
-    ahead = [c for c in inside if _off_heading(position, c, heading_rad) <= AHEAD_RAD]
-    flyable = [c for c in inside if _off_heading(position, c, heading_rad) <= spread_rad]
-    abeam = [c for c in inside if _off_heading(position, c, heading_rad) <= math.pi / 2]
-    pool = ahead or flyable or abeam or inside or [_clamp(c, half_width_km) for c in around]
-    best, best_clearance = position, -math.inf
-    for point in pool:
+    pool = inside or [_clamp(c, half_width_km) for c in around]
+
+    def key(point: tuple[float, float]) -> tuple[float, float, int, float]:
         clearance = min((_leg_cpa(position, point, speed_kmps, e) for e in live), default=math.inf)
-        if clearance > best_clearance:
-            best, best_clearance = point, clearance
-    return best
+        spacing = min(
+            (_leg_cpa(position, point, speed_kmps, o) for o in companions), default=math.inf
+        )
+        off = _off_heading(position, point, heading_rad)
+        turn = 0 if off <= AHEAD_RAD else 1 if off <= spread_rad else 2 if off <= math.pi / 2 else 3
+        return (max(safe_km - clearance, 0.0), max(spacing_km - spacing, 0.0), turn, -clearance)
+
+    return min(pool, key=key) if pool else position
 
 
 def _candidate(position: tuple[float, float], radius: float, k: int) -> tuple[float, float]:

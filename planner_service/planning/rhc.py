@@ -241,6 +241,7 @@ def aim_for(
             spread_rad=_spread_limit_rad(params.waypoints, rules.max_yaw_deg),
             companions=companions,
             spacing_km=2.0 * rules.min_separation_km,
+            safe_km=rules.threat_radius_km + params.threat_margin_km,
         )
     if params.target_model == "current":
         return (target.x_km, target.y_km)

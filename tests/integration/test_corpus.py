@@ -6,12 +6,15 @@ started ``dask scheduler`` and two ``dask worker`` processes; the records must b
 apart from the machine-dependent keys. Every socket either cluster listens on must be on
 loopback. This tests the distribution, not the planner: the files get a ``planner:`` section
 with a smaller optimiser budget (``BUDGET``), so that an engagement takes seconds, not 12 s, and
-(at that budget) flies through threat radii, which makes the 10x recheck run.
+an unassigned enemy is moved 2.6 km abeam of UAV0, flying its course (``_threat_at_start``):
+inside the 3 km threat radius at t = 0, a threat episode no plan avoids, which makes the 10x
+recheck run (the planner flies these files clear of every threat radius otherwise).
 """
 
 from __future__ import annotations
 
 import json
+import math
 import os
 import shutil
 import subprocess
@@ -23,6 +26,7 @@ from typing import Any
 
 import psutil
 import pytest
+import yaml
 from distributed import Client
 
 from bench.corpus import (
@@ -52,8 +56,21 @@ BROKEN = "zz-broken.yaml"
 def corpus_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("corpus")
     for path in write_corpus(COUNT, GENERATOR_SEED, out):
+        _threat_at_start(path)
         path.write_text(path.read_text(encoding="utf-8") + BUDGET, encoding="utf-8")
     return out
+
+
+def _threat_at_start(path: Path, abeam_km: float = 2.6) -> None:
+    doc = yaml.safe_load(path.read_text(encoding="utf-8"))
+    uav = doc["own"][0]
+    heading = math.radians(90.0 - uav["heading_deg"])  # compass -> the paper's angle
+    targets = {o.get("target") for o in doc["own"]}
+    enemy = next(e for e in doc["enemies"] if e["id"] not in targets)
+    enemy["x_km"] = round(uav["x_km"] - abeam_km * math.sin(heading), 3)
+    enemy["y_km"] = round(uav["y_km"] + abeam_km * math.cos(heading), 3)
+    enemy["heading_deg"] = uav["heading_deg"]
+    path.write_text(yaml.safe_dump(doc, sort_keys=False), encoding="utf-8")
 
 
 def listening_hosts(processes: list[psutil.Process]) -> set[str]:
