@@ -50,7 +50,8 @@ tracks:
   enemy_fresh_s: 1.5      # vehicle s: an enemy report this old is fresh (only then is a strike seen)
   enemy_coast_s: 20.0     # vehicle s: a silent enemy is flown on, its radius growing by V x age;
                           # then it is lost: held where predicted, reported, never dropped
-  first_reports_wait_s: 10.0  # vehicle s the first plan waits for every vehicle to be heard;
+  first_reports_wait_s: 10.0  # vehicle s the first plan waits, from the first own UAV heard,
+                          # for every vehicle to be heard;
                           # then it plans with what it has (an enemy struck before a restart
                           # is never heard again)
   max_speed_mps: 1000.0   # position reports faster than this are wild values and are rejected

@@ -86,7 +86,8 @@ class TrackLimits:
     # Vehicle seconds a silent enemy is flown on, its radius growing by V x age (4 km at 200
     # m/s); then it is lost: held where predicted as a no-go region, reported, never dropped.
     enemy_coast_s: float = 20.0
-    # Vehicle seconds the first plan waits for every vehicle to be heard; then it plans with
+    # Vehicle seconds the first plan waits, from the first own UAV heard, for every vehicle to
+    # be heard; then it plans with
     # what it has (at least one own UAV), naming the missing ones in every cycle's warning:
     # a daemon (re)started after an enemy was struck never hears it, and waited for good.
     first_reports_wait_s: float = 10.0

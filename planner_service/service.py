@@ -242,15 +242,21 @@ class Service:
                 k += 1
 
     async def _wait_for_tracks(self, stop: asyncio.Event) -> None:
-        """Until every vehicle is heard, or ``tracks.first_reports_wait_s`` has passed with at
-        least one own UAV heard: then the first plan goes ahead without the missing ones."""
-        started = last_log = time.monotonic()
+        """Until every vehicle is heard, or ``tracks.first_reports_wait_s`` after the first own
+        UAV was: then the first plan goes ahead without the missing ones. (Counted from the
+        first report, not from the start: a daemon started long before its vehicles must
+        still wait for the rest of them once the first is heard.)"""
+        first_heard: float | None = None
+        last_log = time.monotonic()
         wait_s = self.config.tracks.first_reports_wait_s / self.config.time_scale
         while not stop.is_set() and not self.tracks.all_heard():
-            if time.monotonic() - started >= wait_s and self.tracks.own:
-                _, report = self.tracks.snapshot(time.monotonic(), 0.0, self.done)
+            now = time.monotonic()
+            if first_heard is None and self.tracks.own:
+                first_heard = now
+            if first_heard is not None and now - first_heard >= wait_s:
+                _, report = self.tracks.snapshot(now, 0.0, self.done)
                 log.warning("planning without first reports from %s (waited %.0f s)",
-                            ", ".join(report.never_heard), time.monotonic() - started)  # fmt: skip
+                            ", ".join(report.never_heard), now - first_heard)  # fmt: skip
                 return
             with contextlib.suppress(TimeoutError):
                 await asyncio.wait_for(stop.wait(), 0.1)
