@@ -10,10 +10,11 @@ operator holds, and the planner never changes a mode).
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import json
 import random
 import time
-from collections.abc import Callable
+from collections.abc import AsyncIterator, Callable
 from pathlib import Path
 
 import pytest
@@ -32,15 +33,16 @@ ENGAGEMENT_S = 300.0  # the scenario's limit; the paper's engagement ends well b
 DO_SET_MODE = 176
 
 
-async def _fly(
+@contextlib.asynccontextmanager
+async def _flying(
     work: Path,
     sim_args: tuple[str, ...] = (),
     proxy: UdpProxy | None = None,
     on_cycle: Callable[[CycleMetrics], None] = lambda c: None,
     gcs_port: int | None = None,
-) -> Service:
+) -> AsyncIterator[Service]:
     """The daemon, then the ArduPilot SITL sending to it (through ``proxy`` if given, and to
-    ``gcs_port`` too), until the sim's referee ends the engagement."""
+    ``gcs_port`` too); everything stopped on exit."""
     daemon_port = free_udp_port()
     config = config_for(
         load_scenario(PAPER), daemon_port, work / "control.sock", speed=SPEED,
@@ -60,12 +62,7 @@ async def _fly(
         sitl = await SitlProcess.start(
             PAPER, outs, SPEED, "ardupilot", work / "truth.jsonl", 1, sim_args
         )
-        tail = TruthTail(work / "truth.jsonl")
-        deadline = time.monotonic() + ENGAGEMENT_S / SPEED + 30.0
-        while tail.end is None and time.monotonic() < deadline:
-            await asyncio.sleep(0.2)
-            tail.poll()
-        assert tail.end is not None, "the engagement did not end"
+        yield service
     finally:
         stop.set()
         await asyncio.gather(runner, return_exceptions=True)
@@ -74,6 +71,23 @@ async def _fly(
             await sitl.stop()
         if proxy is not None:
             proxy.close()
+
+
+async def _fly(
+    work: Path,
+    sim_args: tuple[str, ...] = (),
+    proxy: UdpProxy | None = None,
+    on_cycle: Callable[[CycleMetrics], None] = lambda c: None,
+    gcs_port: int | None = None,
+) -> Service:
+    """``_flying`` until the sim's referee ends the engagement."""
+    async with _flying(work, sim_args, proxy, on_cycle, gcs_port) as service:
+        tail = TruthTail(work / "truth.jsonl")
+        deadline = time.monotonic() + ENGAGEMENT_S / SPEED + 30.0
+        while tail.end is None and time.monotonic() < deadline:
+            await asyncio.sleep(0.2)
+            tail.poll()
+        assert tail.end is not None, "the engagement did not end"
     return service
 
 
@@ -196,34 +210,12 @@ async def test_a_daemon_started_after_an_enemy_fell_silent_still_plans(short_dir
     what it has: every UAV gets a mission (UAV3, whose target was never heard, one to a holding
     point), and nothing is struck on the silence."""
     silence = SilenceSource(sysid=104, start_s=0.0, duration_s=1e9)
-    proxy = UdpProxy(("127.0.0.1", 0), drop=silence)
-    daemon_port = free_udp_port()
-    config = config_for(
-        load_scenario(PAPER), daemon_port, short_dir / "control.sock", speed=SPEED,
-        profile="ardupilot", seed=1,
-    )  # fmt: skip
-    service = Service(config, control=False)
-    await service.start()
-    stop = asyncio.Event()
-    runner = asyncio.create_task(service.run(stop))
-    sitl: SitlProcess | None = None
-    try:
-        proxy.target = ("127.0.0.1", daemon_port)
-        sitl = await SitlProcess.start(
-            PAPER, [await proxy.start()], SPEED, "ardupilot", short_dir / "truth.jsonl", 1, ()
-        )
-        wait_wall_s = config.tracks.first_reports_wait_s / SPEED
+    async with _flying(short_dir, proxy=UdpProxy(("127.0.0.1", 0), drop=silence)) as service:
+        wait_wall_s = service.config.tracks.first_reports_wait_s / SPEED
         deadline = time.monotonic() + wait_wall_s + 20.0
         while service.cycle_count < 5 and time.monotonic() < deadline:
             await asyncio.sleep(0.1)
         status = service.status()
-    finally:
-        stop.set()
-        await asyncio.gather(runner, return_exceptions=True)
-        await service.stop()
-        if sitl is not None:
-            await sitl.stop()
-        proxy.close()
     assert silence.dropped > 0
     assert service.cycle_count >= 5, "the daemon never planned"
     uploads = status["uploads"]
