@@ -18,19 +18,18 @@ from collections.abc import AsyncIterator, Callable
 from pathlib import Path
 
 import pytest
-from pymavlink import mavutil
 
+from bench.faults import GcsStep, ground_station
 from bench.udp_proxy import SilenceSource, UdpProxy
 from planner_service.demo import SitlProcess, TruthTail, config_for, free_udp_port
 from planner_service.service import CycleMetrics, Service
 from sim.truth_judge import judge_truth
-from swarm_common.flight_modes import ARDUPILOT, encode
+from swarm_common.flight_modes import ARDUPILOT
 from swarm_common.scenario import load_scenario
 from tests.integration.conftest import PAPER
 
 SPEED = 4.0
 ENGAGEMENT_S = 300.0  # the scenario's limit; the paper's engagement ends well before
-DO_SET_MODE = 176
 
 
 @contextlib.asynccontextmanager
@@ -135,42 +134,6 @@ async def test_a_silent_enemy_is_coasted_not_struck(
         assert coasted and min(coasted) < gap[0] + 3.0, (coasted, gap)
 
 
-async def _ground_station(port: int, sysid: int, commands: list[tuple[float, str]]) -> list[float]:
-    """A GCS (255/190) on the SITL's second port: at each sim time, DO_SET_MODE ``sysid`` into
-    the mode named (ArduPlane's numbers). Sim time is read off the vehicle's
-    GLOBAL_POSITION_INT. Returns the sim time each command was acknowledged."""
-    conn = mavutil.mavlink_connection(
-        f"udpin:127.0.0.1:{port}", source_system=255, source_component=190
-    )
-    acked: list[float] = []
-    sent_at = -1.0
-    now_s = 0.0
-    deadline = time.monotonic() + ENGAGEMENT_S / SPEED
-    try:
-        while commands and time.monotonic() < deadline:
-            msg = conn.recv_match(blocking=False)
-            if msg is None:
-                await asyncio.sleep(0.01)
-                continue
-            if msg.get_srcSystem() != sysid:
-                continue
-            if msg.get_type() == "GLOBAL_POSITION_INT":
-                now_s = msg.time_boot_ms / 1000.0
-            elif msg.get_type() == "COMMAND_ACK" and msg.command == DO_SET_MODE:
-                assert msg.result == 0, msg
-                acked.append(now_s)
-                commands = commands[1:]
-                sent_at = -1.0
-            # Sent when due, resent after 1 s of sim time without an ack.
-            if commands and now_s >= commands[0][0] and now_s - sent_at >= 1.0:
-                base, custom = encode(ARDUPILOT, commands[0][1])
-                conn.mav.command_long_send(sysid, 1, DO_SET_MODE, 0, base, custom, 0, 0, 0, 0, 0)
-                sent_at = now_s
-    finally:
-        conn.close()
-    return acked
-
-
 async def test_operator_loiter_is_respected_and_released(short_dir: Path) -> None:
     """UAV1 (sysid 2) put into LOITER by a ground station at sim t = 25 s and given back in
     AUTO at t = 45 s. While it loiters the daemon uploads nothing to it and the others keep
@@ -184,9 +147,10 @@ async def test_operator_loiter_is_respected_and_released(short_dir: Path) -> Non
             operator_seen.append(c.t_s)
 
     fly = asyncio.create_task(_fly(short_dir, on_cycle=on_cycle, gcs_port=gcs_port))
-    acked = await _ground_station(gcs_port, 2, [(25.0, "LOITER"), (45.0, "AUTO")])
+    steps = [GcsStep(25.0, "mode", "LOITER"), GcsStep(45.0, "mode", "AUTO")]
+    acked = await ground_station(gcs_port, 2, steps, ENGAGEMENT_S / SPEED, autopilot=ARDUPILOT)
     await fly
-    assert len(acked) == 2, acked
+    assert [a.result for a in acked] == [0, 0], acked
     records = [json.loads(line) for line in (short_dir / "truth.jsonl").read_text().splitlines()]
     events = [r for r in records if r.get("type") == "event"]
     modes = [e for e in events if e["event"] == "mode"]
