@@ -87,6 +87,21 @@ class CycleMetrics:
     operator: tuple[str, ...]  # UAVs the operator holds in another mode: not commanded
 
 
+@dataclass(frozen=True)
+class CycleRecord:
+    """Everything one completed cycle saw and decided, for observers (live map, planner log):
+    the snapshot planned on, the plan, what became of its uploads, and its metrics."""
+
+    metrics: CycleMetrics
+    snapshot: Snapshot
+    plan: CyclePlan
+    report: SnapshotReport
+    outcomes: tuple[UploadOutcome, ...]
+
+
+CycleObserver = Callable[[CycleRecord], None]
+
+
 @dataclass
 class LoopProbe:
     """How late the event loop wakes a 5 ms sleeper: the loop's worst blocking."""
@@ -113,6 +128,8 @@ class Service:
     cycle_count: int = 0
     overruns: int = 0
     done: set[str] = field(default_factory=set)
+    observers: list[CycleObserver] = field(default_factory=list)
+    """Called after every completed cycle, on the event loop: each must return at once."""
 
     def __post_init__(self) -> None:
         c = self.config
@@ -418,6 +435,13 @@ class Service:
             )
         if self.on_cycle is not None:
             self.on_cycle(metrics)
+        if self.observers:
+            record = CycleRecord(metrics, snap, plan, report, tuple(outcomes))
+            for observe in self.observers:
+                try:
+                    observe(record)
+                except Exception:  # an observer's bug must not stop the planning
+                    log.exception("cycle %d: observer %r failed", k, observe)
 
     def _submit(self, k: int, plan: CyclePlan, planned_at: float) -> tuple[list[UploadJob], int]:
         c = self.config
