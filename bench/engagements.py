@@ -1,9 +1,10 @@
 """Closed-loop engagements over many seeds: ``python -m bench.engagements``.
 
 Flies the offline engagement (planner against the world model, judged by the referee) once
-per seed and prints JSON: outcomes, violations, engagement times, plan times. Settings of the
-scenario's ``planner:`` section can be overridden (``--set warm_start=false``) to measure what a
-decision buys.
+per seed and prints JSON: outcomes, violations, engagement times, plan times, and every
+accepted mission that broke eq. 1-2 with its cycle's tiers and a 10x recheck (``yaw_plans``).
+Settings of the scenario's ``planner:`` section can be overridden (``--set warm_start=false``)
+to measure what a decision buys.
 """
 
 from __future__ import annotations
@@ -20,10 +21,11 @@ from typing import Any
 import numpy as np
 
 from planner_service.runtime import tune_for_planning
-from planner_service.simulate import run_engagement
+from planner_service.simulate import EngagementResult, recheck, run_engagement
 from sim.world import TICK_S, World
 from swarm_common.scenario import PlannerParams, Scenario, load_scenario
 
+RECHECK_FACTOR = 10
 DEFAULT_SCENARIO = Path(__file__).resolve().parent.parent / "config" / "scenario-paper.yaml"
 
 
@@ -72,10 +74,32 @@ def strike_lower_bound(scenario: Scenario, seed: int) -> float | None:
 def _one(args: tuple[Scenario, str, int]) -> dict[str, Any]:
     tune_for_planning()  # in each worker process
     scenario, algo, seed = args
-    summary = run_engagement(scenario, algorithm=algo, seed=seed).summary()
+    result = run_engagement(scenario, algorithm=algo, seed=seed, keep_snapshots=True)
+    summary = result.summary()
     summary["seed"] = seed
     summary["lower_bound_s"] = strike_lower_bound(scenario, seed)
+    summary["yaw_plans"] = yaw_plans(scenario, result)
     return summary
+
+
+def yaw_plans(scenario: Scenario, result: EngagementResult) -> list[dict[str, Any]]:
+    """Every accepted mission that broke eq. 1-2 (the referee's plan check), with what the
+    planner knew: the turn tier of its cycle, and whether that cycle posed again with ten
+    times the budget (``simulate.recheck``) finds a plan feasible in every tier."""
+    out = []
+    for episode in result.episodes():
+        if episode["kind"] != "yaw":
+            continue
+        cycle = result.cycle_at(float(episode["t_start"]))  # type: ignore[arg-type]
+        if cycle is None:
+            continue
+        again = recheck(scenario, cycle, RECHECK_FACTOR, seed=int(cycle.t_s) + 1)
+        out.append({
+            "t_s": cycle.t_s, "ids": episode["ids"], "worst_deg": episode["worst"],
+            "plan_tiers": [round(x, 4) for x in cycle.tiers],
+            "recheck_feasible": again is not None and again.feasible,
+        })  # fmt: skip
+    return out
 
 
 def run(scenario: Scenario, algo: str, seeds: list[int], jobs: int) -> dict[str, Any]:
@@ -111,10 +135,22 @@ def run(scenario: Scenario, algo: str, seeds: list[int], jobs: int) -> dict[str,
             "max": max(times) if times else None,
         },
         "lower_bound_s_median": _median([r["lower_bound_s"] for r in runs]),
+        "yaw_plans": _yaw_summary(runs),
         "min_threat_distance_km": min(r["min_threat_distance_km"] for r in runs),
         "min_separation_km": min(r["min_separation_km"] for r in runs),
         "plan_time_ms_median_of_medians": float(np.median(plan_medians)),
         "runs": runs,
+    }
+
+
+def _yaw_summary(runs: list[dict[str, Any]]) -> dict[str, int]:
+    plans = [p for r in runs for p in r["yaw_plans"]]
+    return {
+        "plans": len(plans),
+        "seeds": sum(1 for r in runs if r["yaw_plans"]),
+        "in_infeasible_cycles": sum(1 for p in plans if any(p["plan_tiers"])),
+        "safety_tiers_broken": sum(1 for p in plans if any(p["plan_tiers"][:-1])),
+        "recheck_feasible": sum(1 for p in plans if p["recheck_feasible"]),
     }
 
 

@@ -40,6 +40,7 @@ def holding_point(
     companions: Sequence[EnemyState] = (),
     spacing_km: float = 0.0,
     safe_km: float = 0.0,
+    area_half_width_km: float | None = None,
 ) -> tuple[float, float]:
     """The best candidate, compared in the planner's order of what a miss costs in flight:
     first how far its leg comes inside ``safe_km`` of a live enemy (flying on at constant
@@ -47,20 +48,33 @@ def holding_point(
     at its velocity), then how far off the heading it lies (within 60 deg, within
     ``spread_rad``, within 90 deg, beyond), then the largest clearance from the enemies. Two
     UAVs done near each other were sent to points 500 m apart, and only bending their paths
-    past eq. 1 kept them d_min apart; spacing before enemies lost one UAV to a live enemy."""
+    past eq. 1 kept them d_min apart; spacing before enemies lost one UAV to a live enemy.
+
+    With ``area_half_width_km``, points between ``half_width_km`` and the area's edge are
+    candidates too (their leg cut short at the area's edge, kept if at least L / 2 long), ranked
+    after those inside the margin: the margin keeps the racetrack, but a UAV 3 km from the edge
+    with enemies closing from inland must be free to fly along the edge (one sent inland
+    instead was shot down between two of them)."""
     live = [e for e in enemies if e.alive]
     around = [_candidate(position, radius_km, k) for k in range(DIRECTIONS)]
     inside = [c for c in around if max(abs(c[0]), abs(c[1])) <= half_width_km]
-    pool = inside or [_clamp(c, half_width_km) for c in around]
+    if area_half_width_km is None:
+        pool = inside or [_clamp(c, half_width_km) for c in around]
+    else:
+        edge = [_clipped(position, c, area_half_width_km) for c in around]
+        pool = inside + [c for c in edge if c is not None and c not in inside and
+                         math.dist(position, c) >= radius_km / 2.0]  # fmt: skip
 
-    def key(point: tuple[float, float]) -> tuple[float, float, int, float]:
+    def key(point: tuple[float, float]) -> tuple[float, float, bool, int, float]:
         clearance = min((_leg_cpa(position, point, speed_kmps, e) for e in live), default=math.inf)
         spacing = min(
             (_leg_cpa(position, point, speed_kmps, o) for o in companions), default=math.inf
         )
         off = _off_heading(position, point, heading_rad)
         turn = 0 if off <= AHEAD_RAD else 1 if off <= spread_rad else 2 if off <= math.pi / 2 else 3
-        return (max(safe_km - clearance, 0.0), max(spacing_km - spacing, 0.0), turn, -clearance)
+        margin = max(abs(point[0]), abs(point[1])) > half_width_km
+        return (max(safe_km - clearance, 0.0), max(spacing_km - spacing, 0.0), margin, turn,
+                -clearance)  # fmt: skip
 
     return min(pool, key=key) if pool else position
 
@@ -68,6 +82,20 @@ def holding_point(
 def _candidate(position: tuple[float, float], radius: float, k: int) -> tuple[float, float]:
     angle = 2.0 * math.pi * k / DIRECTIONS
     return (position[0] + radius * math.cos(angle), position[1] + radius * math.sin(angle))
+
+
+def _clipped(
+    start: tuple[float, float], end: tuple[float, float], half: float
+) -> tuple[float, float] | None:
+    """The leg start -> end cut where it leaves the square |x|, |y| <= half; None if the start
+    is outside it."""
+    if max(abs(start[0]), abs(start[1])) > half:
+        return None
+    f = 1.0
+    for a, b in ((start[0], end[0]), (start[1], end[1])):
+        if abs(b) > half:
+            f = min(f, (math.copysign(half, b) - a) / (b - a))
+    return (start[0] + f * (end[0] - start[0]), start[1] + f * (end[1] - start[1]))
 
 
 def _clamp(p: tuple[float, float], half: float) -> tuple[float, float]:

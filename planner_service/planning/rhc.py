@@ -38,6 +38,7 @@ from planner_service.planning.holding import holding_point
 from planner_service.planning.intercept import aim_point
 from planner_service.planning.problem import (
     TIER_CRITICAL,
+    TIER_ESCAPE,
     TIER_THREAT,
     Discs,
     FixedTrack,
@@ -242,6 +243,7 @@ def aim_for(
             companions=companions,
             spacing_km=2.0 * rules.min_separation_km,
             safe_km=rules.threat_radius_km + params.threat_margin_km,
+            area_half_width_km=area_half_width_km - params.aim_margin_km,
         )
     if params.target_model == "current":
         return (target.x_km, target.y_km)
@@ -423,15 +425,16 @@ class RhcPlanner:
         )
 
     def _blocked(self, solved: tuple[HorizonProblem, OptimResult], v: int) -> bool:
-        """UAV v hunts, and its own path (alone) enters a missile range or threat radius."""
+        """UAV v hunts, and its own path (alone) enters a missile range or threat radius, or
+        leaves it no escape from an enemy that turns toward it."""
         problem, result = solved
         if problem.strike_target is None or problem.strike_target[v, 4] <= 0.0:
             return False
-        if not result.violation[TIER_CRITICAL] and not result.violation[TIER_THREAT]:
+        if not any(result.violation[t] for t in (TIER_CRITICAL, TIER_ESCAPE, TIER_THREAT)):
             return False
         offsets = result.x.reshape(problem.n_uavs, problem.frame.m)
         alone = breakdown(_solo(problem, v), offsets[v : v + 1]).violations
-        return alone["missile"] > 0.0 or alone["threat"] > 0.0
+        return any(alone[name] > 0.0 for name in ("missile", "escape", "threat"))
 
     def _commit(
         self,
