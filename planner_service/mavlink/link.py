@@ -13,6 +13,12 @@ MAVLink 2 signing (``signing``): everything sent is signed and every packet rece
 by pymavlink (``swarm_common.signing``); refused packets never reach a listener and are counted
 per endpoint. ``Link.inbound`` and ``Link.outbound`` are byte filters (datagram -> datagram or
 None to drop) for fault injection.
+
+``Link.tap`` (flight records) sees every packet received (after the inbound filter and the signing
+check: what the daemon acted on) and every packet sent (once per packet, before the outbound
+filter and routing), with its ``TlogClock`` stamp. Listeners read the stamp's monotonic instant
+in ``Link.rx_mono``: the track store files each report at that instant, so a replay that turns
+the tlog stamps back into instants (``TlogClock.mono``) files them at exactly the same one.
 """
 
 from __future__ import annotations
@@ -25,6 +31,7 @@ from dataclasses import dataclass, field
 from typing import cast
 
 from planner_service.config import Endpoint, Identity
+from planner_service.mavlink.tlog import TlogClock
 from swarm_common.mavlink import Decoder, Encoder, Message, mavlink2
 from swarm_common.signing import Signing, SigningStats
 
@@ -35,6 +42,8 @@ PEER_TIMEOUT_S = 10.0
 Address = tuple[str, int]
 ByteFilter = Callable[[bytes, Address], bytes | None]
 Listener = Callable[[Message], None]
+PacketTap = Callable[[int, bytes, bool], None]
+"""(tlog timestamp in µs, the packet's bytes, outbound) -> None; must return at once."""
 
 
 @dataclass
@@ -142,6 +151,9 @@ class Link:
         self._heartbeat_task: asyncio.Task[None] | None = None
         self.inbound: ByteFilter | None = None
         self.outbound: ByteFilter | None = None
+        self.clock = TlogClock.start()
+        self.tap: PacketTap | None = None
+        self.rx_mono = self.clock.anchor_mono  # the instant of the datagram being dispatched
 
     async def open(self) -> None:
         try:
@@ -177,8 +189,11 @@ class Link:
         now = time.monotonic()
         if messages:  # garbage or refused packets do not make a peer we send to
             ep.peers[addr] = now
+        t_us, self.rx_mono = self.clock.stamp()
         for msg in messages:
             ep.stats.messages_in += 1
+            if self.tap is not None:
+                self.tap(t_us, bytes(msg.get_msgbuf()), False)
             self._note_system(msg, ep.index, addr, now)
             for listener in list(self._listeners):
                 try:
@@ -204,6 +219,8 @@ class Link:
     def send(self, msg: Message, target_sysid: int | None = None) -> int:
         """Encode once and send toward ``target_sysid`` (None: everyone); returns bytes sent."""
         data = self.encoder.encode(msg)
+        if self.tap is not None:
+            self.tap(self.clock.stamp()[0], data, True)
         route = self.systems.get(target_sysid) if target_sysid is not None else None
         sent = 0
         if route is not None:
