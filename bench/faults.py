@@ -331,6 +331,7 @@ def daemon_yaml(work: Path, control: Path, port: int, speed: float, key_file: Pa
         "udpin:127.0.0.1:14550": f"udpin:127.0.0.1:{port}",
         "time_scale: 1.0": f"time_scale: {speed:g}",
         "max_speed_mps: 1000.0": "max_speed_mps: 400.0",
+        "dir: /var/log/planner-service": f"dir: {work / 'records'}",
     }
     for old, new in edits.items():
         if text.count(old) != 1:

@@ -59,3 +59,8 @@ tracks:
 control_socket: /run/planner-service/control.sock  # AF_UNIX, mode 0600, for `planner-service status`
 log_level: INFO           # DEBUG | INFO | WARNING | ERROR
 time_scale: 1.0           # vehicle seconds per wall second: 1 for aircraft; uav-sim's --speed for SITL
+
+records:                  # flight records (README "Flight records"); no section: none kept
+  dir: /var/log/planner-service  # systemd's LogsDirectory=; relative paths: to this file
+  keep: 20                # tlog files kept (the oldest deleted as a new one starts)
+  max_mb: 64              # a tlog this big goes on in <run>.part2.tlog, ...

@@ -174,6 +174,8 @@ def _parser() -> argparse.ArgumentParser:
         action="store_true",
         help="MAVLink 2 signing on both sides with a fresh key, unsigned packets refused",
     )
+    demo.add_argument("--records", type=Path, metavar="DIR",
+                      help="keep the flight records (.tlog, planner log) in DIR")  # fmt: skip
     demo.set_defaults(handler=_cmd_demo)
     return p
 
@@ -424,6 +426,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
         dup=args.dup,
         dropouts=tuple(args.dropout),
         signing=args.signing,
+        records=args.records,
     )
     summary = asyncio.run(run_demo(options))
     print(report.engagement_text(summary))

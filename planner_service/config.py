@@ -124,6 +124,17 @@ class PlannerConfig:
 
 
 @dataclass(frozen=True)
+class RecordsConfig:
+    """Flight records (``records.py``): a .tlog of every packet and a JSON-lines planner log per
+    run in ``dir``; a tlog reaching ``max_mb`` goes on in a new file; the newest ``keep`` tlog
+    files are kept."""
+
+    dir: Path
+    keep: int = 20
+    max_mb: float = 64.0
+
+
+@dataclass(frozen=True)
 class Config:
     path: str
     identity: Identity
@@ -139,6 +150,7 @@ class Config:
     log_level: str
     time_scale: float = 1.0  # vehicle seconds per wall second: 1 for aircraft, --speed for SITL
     signing: Signing | None = None  # MAVLink 2 signing on every link (key read at load time)
+    records: RecordsConfig | None = None  # flight records; None: none kept
 
     @property
     def home_at_seq0(self) -> bool:
@@ -174,6 +186,7 @@ def load_config(path: str | Path) -> Config:
         log_level=f.string("log_level", "INFO", choices=LOG_LEVELS),
         time_scale=f.number("time_scale", 1.0, lo=0.0, lo_open=True, hi=1000.0),
         signing=_read_signing(f.section("signing", required=False), Path(path)),
+        records=_read_records(f.section("records", required=False), Path(path)),
     )
     f.reject_unknown()
     _check_identities(config, path)
@@ -311,6 +324,25 @@ def _read_signing(f: Fields, config_path: Path) -> Signing | None:
     except KeyFileError as exc:
         raise f.error("key_file", str(exc)) from None
     return Signing(key, require=require)
+
+
+def _read_records(f: Fields, config_path: Path) -> RecordsConfig | None:
+    """``records: {dir, keep, max_mb}``; no section (or no dir) means no records. A relative
+    dir is relative to the configuration file."""
+    if not f.has("dir"):
+        for key in ("keep", "max_mb"):
+            if f.has(key):
+                raise f.error(key, "needs records.dir (where the flight records go)")
+        f.reject_unknown()
+        return None
+    d = RecordsConfig(Path())
+    records = RecordsConfig(
+        dir=config_path.parent / f.string("dir"),
+        keep=f.integer("keep", d.keep, lo=1, hi=100000),
+        max_mb=f.number("max_mb", d.max_mb, lo=0.01, hi=1e6),
+    )
+    f.reject_unknown()
+    return records
 
 
 def _read_tracks(f: Fields) -> TrackLimits:

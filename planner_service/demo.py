@@ -35,6 +35,7 @@ from planner_service.config import (
     LinkConfig,
     OwnUavConfig,
     PlannerConfig,
+    RecordsConfig,
     TrackLimits,
 )
 from planner_service.service import CycleMetrics, Service
@@ -63,6 +64,7 @@ class DemoOptions:
     dup: float = 0.0
     dropouts: tuple[str, ...] = ()  # uav-sim --dropout SYSID:START_S:DURATION_S
     signing: bool = False  # a fresh key (mode 0600) for both sides, signing required
+    records: Path | None = None  # keep the flight records (tlog, planner log) in this dir
 
     @property
     def faulty(self) -> bool:
@@ -249,6 +251,8 @@ async def run_demo(options: DemoOptions) -> dict[str, Any]:
             key_file = Path(tmp) / "signing.key"
             config = replace(config, signing=Signing(write_key(key_file), require=True))
             extra += ["--signing-key", str(key_file)]
+        if options.records is not None:
+            config = replace(config, records=RecordsConfig(options.records))
         # The daemon first: its planner processes take seconds to start and warm up, and the
         # vehicles would fly on without a mission (at the sim's speed-up) meanwhile.
         service = Service(config, on_cycle=progress)
@@ -283,6 +287,8 @@ async def run_demo(options: DemoOptions) -> dict[str, Any]:
                 await sitl.stop()
         summary = _summary(options, scenario, truth, cycles, loop_block, stopped_by, algo)
         summary.update(_reliability(options, link_status))
+        if link_status.get("records") is not None:
+            summary["records"] = link_status["records"]
         return summary
 
 

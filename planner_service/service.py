@@ -31,7 +31,7 @@ from collections import deque
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass, field, replace
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from planner_service.config import Config
 from planner_service.control import ControlError, ControlServer
@@ -51,6 +51,9 @@ from planner_service.sdnotify import Notifier, ProgressWatchdog
 from planner_service.silent_track import predicted_path
 from planner_service.uploader import UploadJob, UploadOutcome, VehicleUploader
 from swarm_common.mavlink import Message, mavlink2
+
+if TYPE_CHECKING:
+    from planner_service.records import Recorder
 
 log = logging.getLogger("planner-service")
 
@@ -173,12 +176,27 @@ class Service:
         self._report = SnapshotReport((), (), (), ())
         self._own_by_ids = {(u.sysid, u.compid): u.id for u in c.own}
         self.mission_current: dict[str, tuple[int, int]] = {}  # id -> (seq, total) last heard
+        self.recorder: Recorder | None = None  # flight records (config.records)
 
     # --- lifecycle ------------------------------------------------------------------------
 
     async def start(self) -> None:
-        """Open the link and the control socket; raises OSError / ControlError on failure."""
-        await self.link.open()
+        """Open the records, the link and the control socket; raises OSError / ControlError
+        on failure (records.RecordsError, an OSError, for a records dir it cannot write)."""
+        if self.config.records is not None:
+            # Imported here: the planner log reads the record types this module defines.
+            from planner_service.records import Recorder
+
+            self.recorder = Recorder.open(
+                self.config.records, self.config, self.link.clock, self.planner, self.strikes_seen
+            )
+            self.link.tap = self.recorder.on_packet
+            self.observers.append(self.recorder.on_cycle)
+        try:
+            await self.link.open()
+        except BaseException:
+            await self._close_records()
+            raise
         try:
             if self.control:
                 self._control = ControlServer(
@@ -188,6 +206,7 @@ class Service:
                 await self._control.start()
         except BaseException:
             await self.link.aclose()
+            await self._close_records()
             raise
         self._executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="planner")
         try:
@@ -195,12 +214,15 @@ class Service:
         except BaseException:
             await self._close_io()
             raise
-        self.link.listen(lambda msg: self.tracks.on_message(msg, time.monotonic()))
+        # At the instant its packet was stamped (Link.rx_mono), which replay rebuilds exactly.
+        self.link.listen(lambda msg: self.tracks.on_message(msg, self.link.rx_mono))
         self.link.listen(self._on_mission_current)
         for up in self.uploaders.values():
             up.client.__enter__()
             up.start()
         self._tasks.append(asyncio.create_task(self.probe.run(), name="loop-probe"))
+        if self.recorder is not None:
+            self._tasks.append(asyncio.create_task(self.recorder.run(), name="records"))
         if self.notifier.watchdog_period_s is not None:
             self._tasks.append(asyncio.create_task(self._watchdog(), name="watchdog"))
         self.notifier.ready(f"links {', '.join(str(lc.endpoint) for lc in self.config.links)}")
@@ -226,8 +248,15 @@ class Service:
         await self._close_io()
         log.info("stopped after %d cycles", self.cycle_count)
 
+    async def _close_records(self) -> None:
+        recorder, self.recorder = self.recorder, None
+        if recorder is not None:
+            self.link.tap = None
+            await recorder.aclose()
+
     async def _close_io(self) -> None:
         await self.link.aclose()
+        await self._close_records()
         if self._control is not None:
             await self._control.stop()
             self._control = None
@@ -336,6 +365,8 @@ class Service:
         """One instant of every track, with the engagement bookkeeping applied: a UAV is done
         when its target is within strike range on fresh tracks of both (rhc.is_done)."""
         now = time.monotonic()
+        if self.recorder is not None:
+            self.recorder.mark_snapshot(now)
         t_s = (now - (self._t0 or now)) * self.config.time_scale
         snap, report = self.tracks.snapshot(now, t_s, self.done)
         newly = {u.id for u in snap.own if u.id not in self.done}
@@ -540,6 +571,7 @@ class Service:
                 **asdict(self.planner.stats),
             },
             "watchdog": self.watchdog.status(now),
+            "records": None if self.recorder is None else asdict(self.recorder.stats),
         }
 
     def missions(self) -> list[dict[str, Any]]:

@@ -7,10 +7,12 @@ import sys
 import tempfile
 from collections.abc import AsyncIterator, Iterator
 from contextlib import asynccontextmanager
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
 
+from planner_service.config import RecordsConfig
 from planner_service.demo import SitlProcess, config_for, free_udp_port
 from planner_service.service import Service
 from swarm_common.scenario import load_scenario
@@ -29,15 +31,21 @@ def short_dir() -> Iterator[Path]:
 
 @asynccontextmanager
 async def sitl_and_daemon(
-    work: Path, profile: str = "px4", speed: float = 4.0, extra_outs: int = 0
+    work: Path,
+    profile: str = "px4",
+    speed: float = 4.0,
+    extra_outs: int = 0,
+    records: RecordsConfig | None = None,
 ) -> AsyncIterator[tuple[SitlProcess, Service, list[int], asyncio.Event]]:
     """The sim sending to the daemon's port (and to ``extra_outs`` more ports); the daemon
-    started, planning in a task until the yielded event is set. Everything is stopped on exit."""
+    started, planning in a task until the yielded event is set. Everything is stopped on exit.
+    ``records``: the daemon keeps flight records so."""
     scenario = load_scenario(PAPER)
     ports = [free_udp_port() for _ in range(1 + extra_outs)]
     config = config_for(
         scenario, ports[0], work / "control.sock", speed=speed, profile=profile, seed=1
     )
+    config = replace(config, records=records)
     # The daemon first (its planner processes take seconds to start), then the vehicles.
     service = Service(config)
     await service.start()

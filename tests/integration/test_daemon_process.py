@@ -24,6 +24,7 @@ def write_config(work: Path, text: str = BASE) -> Path:
     )
     text = text.replace("/run/planner-service/control.sock", str(work / "control.sock"))
     text = text.replace("udpin:127.0.0.1:14550", f"udpin:127.0.0.1:{free_udp_port()}")
+    text = text.replace("/var/log/planner-service", str(work / "records"))
     path = work / "planner.yaml"
     path.write_text(text)
     return path
