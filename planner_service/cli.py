@@ -2,8 +2,8 @@
 
 Subcommands: ``run`` (the daemon), ``compile`` (its kernels, ahead of the first start),
 ``missions`` and ``status`` (ask the daemon, or the vehicles), ``demo`` (the daemon against the
-bundled SITL, end to end), ``simulate`` (offline closed-loop engagement), ``convergence``
-(Figure 7).
+bundled SITL, end to end), ``replay`` (a flight record re-planned offline), ``simulate``
+(offline closed-loop engagement), ``convergence`` (Figure 7).
 """
 
 from __future__ import annotations
@@ -177,7 +177,49 @@ def _parser() -> argparse.ArgumentParser:
     demo.add_argument("--records", type=Path, metavar="DIR",
                       help="keep the flight records (.tlog, planner log) in DIR")  # fmt: skip
     demo.set_defaults(handler=_cmd_demo)
+    _replay_parser(sub)
     return p
+
+
+def _replay_parser(sub: Any) -> None:
+    replay = sub.add_parser(
+        "replay",
+        help="re-plan a flight record offline and compare with the missions it uploaded",
+        description="Rebuild every cycle's snapshot from the recorded telemetry, plan it again "
+        "with the recorded configuration and seed, and compare with the missions uploaded at "
+        "the time (MISSION_ITEM_INT in the tlog). Exit 0 when they match, 1 when not.",
+    )
+    replay.add_argument("tlog", type=Path, help="a .tlog written by the daemon's records")
+    replay.add_argument(
+        "--from",
+        dest="from_s",
+        type=_non_negative,
+        metavar="S",
+        help="compare from this cycle time on (s; earlier cycles are "
+        "re-planned too: each cycle's plan starts from the previous one)",
+    )
+    replay.add_argument(
+        "--to", dest="to_s", type=_non_negative, metavar="S", help="stop after this cycle time (s)"
+    )
+    replay.add_argument("--json", type=Path, help="write the whole report as JSON here")
+    replay.add_argument("--plot", type=Path, help="draw the differences per cycle to this PNG")
+    replay.add_argument(
+        "--tolerance-m",
+        type=_non_negative,
+        default=1.0,
+        help="largest waypoint distance that counts as the same (default 1 m)",
+    )
+    replay.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="change a planner parameter for the replay "
+        "(e.g. iterations=50, seed=2): tries another planner on this flight",
+    )
+    replay.add_argument("--quiet", action="store_true", help="no progress lines")
+    replay.set_defaults(handler=_cmd_replay)
 
 
 def _engagement_args(p: argparse.ArgumentParser) -> None:
@@ -433,6 +475,29 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     if args.json is not None:
         _write_json(args.json, summary)
     return 0 if summary["outcome"] == "success" and summary.get("judge_agrees", True) else 1
+
+
+def _cmd_replay(args: argparse.Namespace) -> int:
+    from planner_service.replay import ReplayError, ReplayOptions, replay_file
+
+    _check_writable(args.json, args.plot)
+    if args.plot is not None:
+        report.require_matplotlib()
+    options = ReplayOptions(args.from_s, args.to_s, args.tolerance_m, tuple(args.overrides),
+                            progress=not args.quiet)  # fmt: skip
+    try:
+        result = replay_file(args.tlog, options)
+    except ReplayError as exc:
+        print(f"planner-service replay: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    print(result.text())
+    if args.json is not None:
+        _write_json(args.json, result.to_json())
+    if args.plot is not None:
+        from planner_service.replay_plot import plot_replay
+
+        plot_replay(result, args.plot)
+    return 0 if result.matched else EXIT_FAILURE
 
 
 if __name__ == "__main__":
