@@ -289,6 +289,9 @@ async def run_demo(options: DemoOptions) -> dict[str, Any]:
         summary.update(_reliability(options, link_status))
         if link_status.get("records") is not None:
             summary["records"] = link_status["records"]
+            if not options.quiet:
+                print(f"flight records in {options.records}: planner-service replay "
+                      f"{link_status['records']['current']}")  # fmt: skip
         return summary
 
 

@@ -31,6 +31,7 @@ import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from planner_service import planner_log
 from planner_service.config import Config, RecordsConfig
@@ -71,6 +72,14 @@ class _Chunk:
 
 
 @dataclass(frozen=True)
+class _Lines:
+    """Planner log records (type, record), encoded by the writer: JSON encoding a cycle takes
+    about 3 ms, which the loop does not wait for. The records are frozen; nothing changes them."""
+
+    records: tuple[tuple[str, Any], ...]
+
+
+@dataclass(frozen=True)
 class _Rotate:
     path: Path
 
@@ -82,13 +91,16 @@ class _Drain:
     done: threading.Event
 
 
+_Op = _Chunk | _Lines | _Rotate | _Drain
+
+
 class _Writer:
     """The thread that does every write, rotation and deletion."""
 
     def __init__(self, stats: RecordStats, tlog: Path, planner_log_file: Path, keep: int) -> None:
         self.stats = stats
         self.keep = keep
-        self.ops: queue.SimpleQueue[_Chunk | _Rotate | _Drain | None] = queue.SimpleQueue()
+        self.ops: queue.SimpleQueue[_Op | None] = queue.SimpleQueue()
         self.backlog = 0  # bytes queued and not written yet (read on the loop)
         self._lock = threading.Lock()
         self._tlog = open(tlog, "xb", buffering=0)  # noqa: SIM115 - held open for the run
@@ -99,7 +111,7 @@ class _Writer:
     def start(self) -> None:
         self._thread.start()
 
-    def put(self, op: _Chunk | _Rotate | _Drain) -> None:
+    def put(self, op: _Op) -> None:
         if isinstance(op, _Chunk):
             with self._lock:
                 self.backlog += len(op.data)
@@ -120,12 +132,24 @@ class _Writer:
             if isinstance(op, _Drain):
                 op.done.set()
                 continue
+            if isinstance(op, _Lines):
+                self._lines(op)
+                continue
             self._write(op)
             with self._lock:
                 self.backlog -= len(op.data)
         for f in (self._tlog, self._log):
             with contextlib.suppress(OSError):
                 f.close()
+
+    def _lines(self, op: _Lines) -> None:
+        try:
+            data = b"".join(planner_log.line(kind, rec) for kind, rec in op.records)
+        except Exception:  # a record our encoder cannot write is our bug: counted, not fatal
+            log.exception("records: cannot encode a planner log record")
+            self.stats.lost_log_lines += len(op.records)
+            return
+        self._write(_Chunk(False, data, len(op.records)))
 
     def _write(self, chunk: _Chunk) -> None:
         f = self._tlog if chunk.tlog else self._log
@@ -227,7 +251,7 @@ class Recorder:
         self._strikes = strikes_seen
         self._tlog: list[bytes] = []
         self._tlog_packets = 0
-        self._log: list[bytes] = []
+        self._log: list[tuple[str, Any]] = []
         self._segment = 1
         self._segment_bytes = 0
         self._max_bytes = int(settings.max_mb * 1024 * 1024)
@@ -297,7 +321,7 @@ class Recorder:
             self._strikes,
             self.stats.lost_packets,
         )
-        self._log.append(planner_log.line("cycle", rec))
+        self._log.append(("cycle", rec))
 
     def _next_segment(self) -> None:
         self._flush()  # the old file gets everything before the rotation
@@ -306,27 +330,23 @@ class Recorder:
         path = self.settings.dir / segment_name(self.stem, self._segment)
         self._writer.put(_Rotate(path))
         seg = planner_log.SegmentLog(path.name, self.stats.packets)
-        self._log.append(planner_log.line("segment", seg))
+        self._log.append(("segment", seg))
 
     def _flush(self) -> None:
-        for tlog, items, count in (
-            (True, self._tlog, self._tlog_packets),
-            (False, self._log, len(self._log)),
-        ):
-            if not items:
-                continue
-            data = b"".join(items)
-            items.clear()
-            if self._writer.backlog + len(data) > MAX_BACKLOG_BYTES:
-                self._writer.stats.write_failures += 1
-                if tlog:
-                    self.stats.lost_packets += count
-                else:
-                    self.stats.lost_log_lines += count
-                log.warning("records: the disk is not keeping up: %d bytes dropped", len(data))
-            else:
-                self._writer.put(_Chunk(tlog, data, count))
-        self._tlog_packets = 0
+        if self._log:
+            self._writer.put(_Lines(tuple(self._log)))
+            self._log.clear()
+        if not self._tlog:
+            return
+        data = b"".join(self._tlog)
+        count, self._tlog_packets = self._tlog_packets, 0
+        self._tlog.clear()
+        if self._writer.backlog + len(data) > MAX_BACKLOG_BYTES:
+            self.stats.write_failures += 1
+            self.stats.lost_packets += count
+            log.warning("records: the disk is not keeping up: %d packets dropped", count)
+        else:
+            self._writer.put(_Chunk(True, data, count))
 
     async def run(self) -> None:
         """Hand what accumulated to the writer every FLUSH_S (a task of the service)."""
@@ -344,7 +364,7 @@ class Recorder:
         await loop.run_in_executor(None, drained.wait, STOP_TIMEOUT_S)
         s = self.stats
         end = planner_log.EndLog(s.packets, s.lost_packets, s.write_failures)
-        self._log.append(planner_log.line("end", end))
+        self._log.append(("end", end))
         self._flush()
         await loop.run_in_executor(None, self._writer.stop)
 

@@ -193,13 +193,20 @@ class Link:
         for msg in messages:
             ep.stats.messages_in += 1
             if self.tap is not None:
-                self.tap(t_us, bytes(msg.get_msgbuf()), False)
+                self._tap(t_us, bytes(msg.get_msgbuf()), False)
             self._note_system(msg, ep.index, addr, now)
             for listener in list(self._listeners):
                 try:
                     listener(msg)
                 except Exception:  # one bad consumer must not take the link down
                     log.exception("listener failed on %s", msg.get_type())
+
+    def _tap(self, t_us: int, packet: bytes, outbound: bool) -> None:
+        assert self.tap is not None
+        try:
+            self.tap(t_us, packet, outbound)
+        except Exception:  # the records must never cost a packet
+            log.exception("recording tap failed")
 
     def _note_system(self, msg: Message, endpoint: int, addr: Address, now: float) -> None:
         sysid = int(msg.get_srcSystem())
@@ -220,7 +227,7 @@ class Link:
         """Encode once and send toward ``target_sysid`` (None: everyone); returns bytes sent."""
         data = self.encoder.encode(msg)
         if self.tap is not None:
-            self.tap(self.clock.stamp()[0], data, True)
+            self._tap(self.clock.stamp()[0], data, True)
         route = self.systems.get(target_sysid) if target_sysid is not None else None
         sent = 0
         if route is not None:
