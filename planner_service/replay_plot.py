@@ -40,7 +40,7 @@ def plot_replay(result: ReplayResult, path: Path) -> None:  # pragma: no cover -
         ax.axvline(first.t_s, color="r", lw=1, label=f"first difference (cycle {first.cycle})")
     ax.set_yscale("log")
     ax.set_xlabel("cycle time t (s)")
-    ax.set_ylabel("largest waypoint distance (m)")
+    ax.set_ylabel("largest waypoint distance (m; 0 drawn at 1 mm)")
     verdict = "MATCH" if result.matched else "DIFFERENT"
     ax.set_title(f"replay of {Path(result.tlog).name}: {verdict}")
     ax.legend(fontsize=7, ncol=3)

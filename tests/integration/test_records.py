@@ -9,6 +9,8 @@ from __future__ import annotations
 import asyncio
 import itertools
 import json
+import os
+import signal
 import subprocess
 import sys
 import tempfile
@@ -210,3 +212,25 @@ def test_replay_cli_errors(tmp_path: Path) -> None:
     alone = subprocess.run([*CLI, "replay", str(lone)], capture_output=True, text=True,
                            timeout=60)  # fmt: skip
     assert alone.returncode == 2 and "planner log" in alone.stderr
+
+
+async def test_replay_follows_a_replaced_planning_process(short_dir: Path) -> None:
+    """The planning process killed mid-run: its spare (a fresh planner: new random stream, no
+    warm start) plans on, and the replay, told so by the logged pid, does the same."""
+    records = RecordsConfig(short_dir / "records")
+    async with sitl_and_daemon(short_dir, "px4", 4.0, records=records) as (_, service, _, stop):
+        deadline = time.monotonic() + 90.0
+        while service.cycle_count < 8 and time.monotonic() < deadline:
+            await asyncio.sleep(0.05)
+        old = service.planner.pid
+        assert old is not None
+        os.kill(old, signal.SIGKILL)
+        while service.cycle_count < 20 and time.monotonic() < deadline:
+            await asyncio.sleep(0.05)
+        stop.set()
+        assert service.planner.stats.crashes == 1 and service.planner.pid != old
+    result = replay_file(_tlogs(records.dir)[0])
+    assert result.matched, result.text()
+    resets = [c.cycle for c in result.cycles if c.planner_reset]
+    assert len(resets) == 2, resets  # the first cycle, and the spare's first
+    assert result.uploads_compared > 0
