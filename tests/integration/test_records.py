@@ -234,3 +234,33 @@ async def test_replay_follows_a_replaced_planning_process(short_dir: Path) -> No
     resets = [c.cycle for c in result.cycles if c.planner_reset]
     assert len(resets) == 2, resets  # the first cycle, and the spare's first
     assert result.uploads_compared > 0
+
+
+def test_replay_names_a_snapshot_that_differs(recording: Path, tmp_path: Path) -> None:
+    """ENEMY0's position reports spoiled (bad CRC) in a copy of the tlog from cycle 10 on: the
+    rebuilt snapshots lose them, and the replay says so, at the first cycle that planned on one."""
+    import shutil
+
+    from planner_service.mavlink.tlog import entry
+    from planner_service.recorded_run import load_run
+
+    copy = tmp_path / "records"
+    shutil.copytree(recording, copy)
+    run = load_run(_tlogs(copy)[0])
+    since = run.cycles[10].packets
+    for seg in run.segments:
+        path = copy / seg.file
+        out = bytearray()
+        for n, e in enumerate(read_tlog(path), seg.first_packet):
+            p = bytearray(e.packet)
+            # MAVLink 2: sysid at byte 5, msgid (24 bit, little-endian) at 7..9, CRC last two.
+            if n >= since and p[5] == 101 and int.from_bytes(p[7:10], "little") == 33:
+                p[-2] ^= 0xFF
+            out += entry(e.t_us, bytes(p))
+        path.write_bytes(bytes(out))
+    result = replay_file(_tlogs(copy)[0])
+    assert not result.matched
+    first = result.first_differing_cycle
+    assert first is not None and first >= run.cycles[10].cycle
+    assert result.first_cause is not None and "snapshot differs (ENEMY0." in result.first_cause
+    assert all(c.snapshot.same for c in result.cycles if c.cycle < first)
