@@ -78,6 +78,18 @@ def test_snapshot_and_config_read_back_bit_for_bit(tmp_path: Path) -> None:
         typed_json.from_json(Loiter, {"x_km": 1.0, "y_km": 2.0, "radius_km": 1.0, "r": 0})
 
 
+def test_the_signing_key_never_reaches_the_log(tmp_path: Path) -> None:
+    from planner_service import planner_log
+    from swarm_common.signing import Signing
+
+    key = bytes(range(32))
+    config = replace(_config(tmp_path), signing=Signing(key))
+    line = planner_log.line("header", planner_log.header(config, TlogClock.start(), 0.0, "x"))
+    record = json.loads(line)
+    assert record["signing"] is True and record["config"]["signing"] is None
+    assert key.hex() not in line.decode() and str(list(key)) not in line.decode()
+
+
 def _yaml(tmp_path: Path, records: str) -> Path:
     shutil.copy(PAPER, tmp_path / "scenario-paper.yaml")
     text = (ROOT / "config" / "planner.yaml").read_text()
