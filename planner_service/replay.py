@@ -107,7 +107,8 @@ class ReplayResult:
     cycles_logged: int
     cycles_replayed: int
     cycles_compared: int
-    uploads_recorded: int
+    uploads_recorded: int  # complete: every item went out
+    uploads_incomplete: int  # abandoned or superseded before every item went out: not compared
     uploads_compared: int
     unmatched_uploads: tuple[str, ...]  # uploads no logged plan accounts for
     tolerance_m: float
@@ -133,7 +134,8 @@ class ReplayResult:
             f"replay {self.tlog}: {self.cycles_replayed} cycles re-planned "
             f"({self.cycles_compared} compared) in {self.elapsed_s:.1f} s, "
             f"median {self.replan_ms_median:.0f} ms a plan",
-            f"uploads: {self.uploads_compared} of {self.uploads_recorded} recorded compared; "
+            f"uploads: {self.uploads_compared} of {self.uploads_recorded} recorded compared "
+            f"({self.uploads_incomplete} left incomplete, not compared); "
             f"largest waypoint difference {_m(self.max_upload_m)} (uploads), "
             f"{_m(self.max_plan_m)} (logged plans); tolerance {self.tolerance_m:g} m",
         ]
@@ -428,7 +430,8 @@ def _result(
         cycles_logged=len(run.cycles),
         cycles_replayed=len(replayed),
         cycles_compared=len(diffs),
-        uploads_recorded=len(uploads),
+        uploads_recorded=sum(u.complete for u in uploads),
+        uploads_incomplete=sum(not u.complete for u in uploads),
         uploads_compared=compared_uploads,
         unmatched_uploads=tuple(unmatched),
         tolerance_m=tol,
