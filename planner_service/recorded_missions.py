@@ -3,8 +3,10 @@
 An upload (mission protocol, ``mavlink/mission_client.py``) starts with our MISSION_COUNT to a
 vehicle and ends with the vehicle's MISSION_ACK to us; the items are our MISSION_ITEM_INT
 answers to its requests, the last copy of each seq counting (retries re-send items). A
-MISSION_COUNT re-sent before any item went out is the same transfer. Only mission_type MISSION;
-downloads (the vehicle's MISSION_COUNT and items) are not uploads.
+MISSION_COUNT re-sent before any item went out is the same transfer. As the client does: an
+INVALID_SEQUENCE ACK (ArduPilot's non-fatal complaint) does not end it, nor does an ACCEPTED
+before the last item went out (a stale one), and ACKs meant for another GCS are not ours. Only
+mission_type MISSION; downloads (the vehicle's MISSION_COUNT and items) are not uploads.
 """
 
 from __future__ import annotations
@@ -48,8 +50,9 @@ class _Transfer:
 class UploadTracker:
     """Feed every packet of the run in order (``ours``: sent by the daemon); ``uploads()``."""
 
-    def __init__(self, own_sysids: set[int]) -> None:
+    def __init__(self, own_sysids: set[int], gcs_sysid: int) -> None:
         self._own = own_sysids
+        self._gcs = gcs_sysid
         self._open: dict[int, _Transfer] = {}
         self._done: list[RecordedUpload] = []
 
@@ -61,11 +64,16 @@ class UploadTracker:
             return
         if ours:
             self._sent(index, t_us, msg, kind)
-        elif kind == "MISSION_ACK":
+        elif kind == "MISSION_ACK" and int(msg.target_system) == self._gcs:
             sysid = int(msg.get_srcSystem())
-            t = self._open.pop(sysid, None)
-            if t is not None:
-                self._done.append(t.done(sysid, int(msg.type)))
+            t = self._open.get(sysid)
+            result = int(msg.type)
+            if t is None or result == mavlink2.MAV_MISSION_INVALID_SEQUENCE:
+                return
+            if result == mavlink2.MAV_MISSION_ACCEPTED and t.count and (t.count - 1) not in t.items:
+                return  # stale: from an earlier transfer
+            del self._open[sysid]
+            self._done.append(t.done(sysid, result))
 
     def _sent(self, index: int, t_us: int, msg: Message, kind: str) -> None:
         sysid = int(msg.target_system)

@@ -212,7 +212,7 @@ class _Feed:
 
     def __init__(self, run: RecordedRun, config: Config) -> None:
         self.store = TrackStore(config)
-        self.uploads = UploadTracker({u.sysid for u in config.own})
+        self.uploads = UploadTracker({u.sysid for u in config.own}, config.identity.sysid)
         self._clock = run.header.clock
         self._ours = (config.identity.sysid, config.identity.compid)
         self._decoder = Decoder()  # no signing check: the daemon checked, and recorded only

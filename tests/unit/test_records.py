@@ -170,3 +170,42 @@ def test_unusable_dir_is_a_clear_start_error(tmp_path: Path) -> None:
         ro.mkdir(mode=0o500)
         with pytest.raises(RecordsError, match="not writable"):
             Recorder.open(RecordsConfig(ro), _config(tmp_path), TlogClock.start())
+
+
+def test_uploads_rebuilt_as_the_mission_client_runs_them() -> None:
+    """COUNT re-sent, ArduPilot's INVALID_SEQUENCE and a stale ACCEPTED do not end an upload;
+    an ACK to another GCS is not ours; a new COUNT abandons the open one."""
+    from planner_service.recorded_missions import UploadTracker
+    from swarm_common.mavlink import Decoder
+
+    ours, vehicle, decoder = Encoder(245, 190), Encoder(2, 1), Decoder()
+    tracker = UploadTracker({2}, 245)
+    packets: list[tuple[bytes, bool]] = []
+
+    def send(enc: Encoder, msg: object) -> None:
+        packets.append((enc.encode(msg), enc is ours))
+
+    count = mavlink2.MAVLink_mission_count_message(2, 1, 2, 0)
+    item = [
+        mavlink2.MAVLink_mission_item_int_message(2, 1, s, 6, 16, 0, 1, 0, 0, 0, 0, 470000000 + s,
+                                                  85000000, 1000.0, 0)
+        for s in range(2)
+    ]  # fmt: skip
+    ack = [mavlink2.MAVLink_mission_ack_message(t, 190, r, 0) for t, r in
+           ((245, 0), (245, 13), (250, 0), (245, 0))]  # fmt: skip
+    send(ours, count)
+    send(ours, count)  # re-sent: same transfer
+    send(vehicle, ack[0])  # stale ACCEPTED before the last item
+    send(ours, item[0])
+    send(vehicle, ack[1])  # INVALID_SEQUENCE: goes on
+    send(ours, item[1])
+    send(vehicle, ack[2])  # for another GCS
+    send(vehicle, ack[3])  # ours: done
+    send(ours, count)  # a new transfer, abandoned
+    for i, (data, mine) in enumerate(packets):
+        for msg in decoder.decode(data):
+            tracker.feed(i, 1000 + i, msg, mine)
+    done, abandoned = tracker.uploads()
+    assert done.first_packet == 0 and done.complete and done.accepted
+    assert [it.x for it in done.items] == [470000000, 470000001]
+    assert abandoned.first_packet == 8 and not abandoned.complete and abandoned.result is None
