@@ -34,7 +34,7 @@ from planner_service.planning.firefly import (
     OptimResult,
 )
 from planner_service.planning.flight import U_USED, FlownPath, flown_paths
-from planner_service.planning.holding import holding_point
+from planner_service.planning.holding import EscapeCheck, holding_point
 from planner_service.planning.intercept import aim_point
 from planner_service.planning.problem import (
     TIER_CRITICAL,
@@ -124,11 +124,13 @@ def build_problem(
     off their targets (planned to a holding point) this cycle."""
     rate = turn_rate_dps or default_turn_rate_dps(rules, speed_kmps * 1000.0)
     origin = np.array([[u.x_km, u.y_km] for u in planned])
+    escape = EscapeCheck(rules.enemy_missile_range_km + params.threat_margin_km,
+                         escape_time_s(params, rate), math.radians(rate))  # fmt: skip
     aims: list[tuple[float, float]] = []
     for u in planned:
         companions = _companions(u, planned, aims, speed_kmps)
         aims.append(aim_for(u, snapshot, rules, params, speed_kmps, area_half_width_km,
-                            u.id in holding, companions))  # fmt: skip
+                            u.id in holding, companions, escape))  # fmt: skip
     target = np.array(aims)
     frame = EqualStepFrame.build(origin, target, params.waypoints, rules.min_segment_km)
     others = [u for u in snapshot.own if u not in planned]
@@ -225,6 +227,7 @@ def aim_for(
     area_half_width_km: float,
     hold: bool = False,
     companions: Sequence[EnemyState] = (),
+    escape: EscapeCheck | None = None,
 ) -> tuple[float, float]:
     """The path's end point T for this UAV: its target now, or the intercept point; a holding
     point once its strike is done, while its target is not tracked (never heard, or lost), or
@@ -244,6 +247,7 @@ def aim_for(
             spacing_km=2.0 * rules.min_separation_km,
             safe_km=rules.threat_radius_km + params.threat_margin_km,
             area_half_width_km=area_half_width_km - params.aim_margin_km,
+            escape=escape,
         )
     if params.target_model == "current":
         return (target.x_km, target.y_km)
