@@ -174,6 +174,12 @@ def _parser() -> argparse.ArgumentParser:
         action="store_true",
         help="MAVLink 2 signing on both sides with a fresh key, unsigned packets refused",
     )
+    demo.add_argument(
+        "--web",
+        type=_port,
+        metavar="PORT",
+        help="serve the live map on http://127.0.0.1:PORT/ (0: any free port; the URL is printed)",
+    )
     demo.set_defaults(handler=_cmd_demo)
     return p
 
@@ -186,6 +192,16 @@ def _engagement_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", type=Path, help="write the summary as JSON here")
     p.add_argument("--plot", type=Path, help="draw the engagement to this PNG (needs [plot])")
     p.add_argument("--quiet", action="store_true", help="no progress line per cycle")
+
+
+def _port(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a port number: {text!r}") from None
+    if not 0 <= value <= 65535:
+        raise argparse.ArgumentTypeError(f"must be 0..65535, got {value}")
+    return value
 
 
 def _positive_int(text: str) -> int:
@@ -424,6 +440,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
         dup=args.dup,
         dropouts=tuple(args.dropout),
         signing=args.signing,
+        web_port=args.web,
     )
     summary = asyncio.run(run_demo(options))
     print(report.engagement_text(summary))

@@ -32,6 +32,7 @@ FLAVOURS = ("px4", "generic", "ardupilot")
 LINK_MODES = ("udpin", "udpout")
 LOG_LEVELS = ("DEBUG", "INFO", "WARNING", "ERROR")
 DEFAULT_CONTROL_SOCKET = "/run/planner-service/control.sock"
+DEFAULT_WEB_PORT = 8470
 
 
 @dataclass(frozen=True)
@@ -124,6 +125,23 @@ class PlannerConfig:
 
 
 @dataclass(frozen=True)
+class WebConfig:
+    """``web:``: the read-only live map (``planner_service.web``), off when the section is absent.
+
+    Loopback only unless ``allow_remote``: the page shows where every aircraft is, and the
+    server has no authentication (it is read-only, but positions are sensitive)."""
+
+    host: str = "127.0.0.1"
+    port: int = DEFAULT_WEB_PORT  # 0: any free port (tests, the demo)
+    allow_remote: bool = False
+
+    @property
+    def url(self) -> str:
+        host = f"[{self.host}]" if ":" in self.host else self.host
+        return f"http://{host}:{self.port}/"
+
+
+@dataclass(frozen=True)
 class Config:
     path: str
     identity: Identity
@@ -139,6 +157,7 @@ class Config:
     log_level: str
     time_scale: float = 1.0  # vehicle seconds per wall second: 1 for aircraft, --speed for SITL
     signing: Signing | None = None  # MAVLink 2 signing on every link (key read at load time)
+    web: WebConfig | None = None  # the live map; None: not served
 
     @property
     def home_at_seq0(self) -> bool:
@@ -174,6 +193,7 @@ def load_config(path: str | Path) -> Config:
         log_level=f.string("log_level", "INFO", choices=LOG_LEVELS),
         time_scale=f.number("time_scale", 1.0, lo=0.0, lo_open=True, hi=1000.0),
         signing=_read_signing(f.section("signing", required=False), Path(path)),
+        web=_read_web(f.section("web")) if f.has("web") else None,
     )
     f.reject_unknown()
     _check_identities(config, path)
@@ -311,6 +331,42 @@ def _read_signing(f: Fields, config_path: Path) -> Signing | None:
     except KeyFileError as exc:
         raise f.error("key_file", str(exc)) from None
     return Signing(key, require=require)
+
+
+def parse_listen(text: str, *, allow_remote: bool = False) -> tuple[str, int]:
+    """``HOST:PORT`` (``[::1]:PORT`` for IPv6) -> (host, port); ValueError says why. A host that
+    is not loopback is refused unless ``allow_remote``."""
+    host, sep, port_text = text.rpartition(":")
+    if not sep or not host:
+        raise ValueError(f"expected HOST:PORT, e.g. 127.0.0.1:{DEFAULT_WEB_PORT}, got {text!r}")
+    host = "127.0.0.1" if host == "localhost" else host.strip("[]")
+    try:
+        port = int(port_text)
+    except ValueError:
+        raise ValueError(f"port {port_text!r} is not a number") from None
+    if not 0 <= port <= 65535:
+        raise ValueError(f"port must be 0..65535 (0: any free port), got {port}")
+    try:
+        ip = ipaddress.ip_address(host)
+    except ValueError:
+        raise ValueError(f"{host!r} is not an IP address (or localhost)") from None
+    if not ip.is_loopback and not allow_remote:
+        raise ValueError(
+            f"{host} is not a loopback address: the live map has no authentication; set "
+            "web.allow_remote: true to serve it there anyway"
+        )
+    return str(ip), port
+
+
+def _read_web(f: Fields) -> WebConfig:
+    allow_remote = f.boolean("allow_remote", False)
+    listen = f.string("listen", f"127.0.0.1:{DEFAULT_WEB_PORT}")
+    try:
+        host, port = parse_listen(listen, allow_remote=allow_remote)
+    except ValueError as exc:
+        raise f.error("listen", str(exc)) from None
+    f.reject_unknown()
+    return WebConfig(host, port, allow_remote)
 
 
 def _read_tracks(f: Fields) -> TrackLimits:

@@ -36,8 +36,10 @@ from planner_service.config import (
     OwnUavConfig,
     PlannerConfig,
     TrackLimits,
+    WebConfig,
 )
 from planner_service.service import CycleMetrics, Service
+from planner_service.web.server import LiveMapServer
 from swarm_common.scenario import Scenario, load_scenario
 from swarm_common.signing import Signing, write_key
 
@@ -63,6 +65,7 @@ class DemoOptions:
     dup: float = 0.0
     dropouts: tuple[str, ...] = ()  # uav-sim --dropout SYSID:START_S:DURATION_S
     signing: bool = False  # a fresh key (mode 0600) for both sides, signing required
+    web_port: int | None = None  # serve the live map on 127.0.0.1:PORT (0: a free one)
 
     @property
     def faulty(self) -> bool:
@@ -254,8 +257,12 @@ async def run_demo(options: DemoOptions) -> dict[str, Any]:
         service = Service(config, on_cycle=progress)
         await service.start()
         sitl: SitlProcess | None = None
+        live_map: LiveMapServer | None = None
         stopped_by = "referee"
         try:
+            if options.web_port is not None:
+                live_map = LiveMapServer(service, WebConfig(port=options.web_port))
+                print(f"live map: {await live_map.start()}", flush=True)
             sitl = await SitlProcess.start(
                 options.scenario, [port], options.speed, options.profile, truth, options.seed,
                 extra,
@@ -278,6 +285,8 @@ async def run_demo(options: DemoOptions) -> dict[str, Any]:
             loop_block = service.probe.max_block_ms
             link_status = service.status()
         finally:
+            if live_map is not None:
+                await live_map.stop()
             await service.stop()
             if sitl is not None:
                 await sitl.stop()

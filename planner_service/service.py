@@ -569,6 +569,18 @@ async def run_daemon(config: Config) -> int:
     except (OSError, ControlError) as exc:
         log.error("cannot start: %s", exc)
         return 1
+    live_map = None
+    if config.web is not None:
+        # The adapter imports the service, never the reverse: imported only when configured.
+        from planner_service.web.server import LiveMapServer
+
+        live_map = LiveMapServer(service, config.web)
+        try:
+            await live_map.start()
+        except OSError as exc:
+            log.error("cannot start the live map on %s: %s", config.web.url, exc)
+            await service.stop()
+            return 1
     stop = asyncio.Event()
     loop = asyncio.get_running_loop()
     for sig in (signal.SIGINT, signal.SIGTERM):
@@ -578,5 +590,7 @@ async def run_daemon(config: Config) -> int:
     finally:
         for sig in (signal.SIGINT, signal.SIGTERM):
             loop.remove_signal_handler(sig)
+        if live_map is not None:
+            await live_map.stop()
         await service.stop()
     return 0
