@@ -269,3 +269,13 @@ async def test_a_port_in_use_is_an_oserror(paper: Scenario, snapshot0: Snapshot)
             await other.start()
     finally:
         await server.stop()
+
+
+def test_a_missing_browser_says_how_to_install_it(monkeypatch: pytest.MonkeyPatch) -> None:
+    from bench import browser
+
+    monkeypatch.setattr(browser, "CHROMIUM", "/nonexistent/chromium")
+    monkeypatch.setattr(browser.shutil, "which", lambda name: None)
+    with pytest.raises(browser.BrowserMissing) as err, browser.headless_chromium():
+        pass
+    assert "apt-get install -y chromium chromium-driver" in str(err.value)

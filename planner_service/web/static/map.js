@@ -86,7 +86,7 @@ function drawFrame(f) {
     const cls = v === 0 ? "gridline axis" : "gridline";
     svg("line", { x1: v, y1: -lim, x2: v, y2: lim, class: cls }, grid);
     svg("line", { x1: -lim, y1: v, x2: lim, y2: v, class: cls }, grid);
-    if (v !== 0 && Math.abs(v) <= w + pad) {
+    if (v !== 0 && Math.abs(v) <= w) {
       const t = svg("text", { x: v + 0.1, y: w + pad - 0.3, class: "gridlabel" }, grid);
       t.textContent = `${v} km`;
       const u = svg("text", { x: -w - pad + 0.2, y: -v - 0.1, class: "gridlabel" }, grid);
