@@ -1,6 +1,7 @@
 """End-to-end latency: position snapshot -> plan -> all four missions ACCEPTED, on loopback.
 
     python -m bench.e2e [--profile px4|ardupilot|spec] [--iterations N] [--json PATH]
+                        [--web-client none|idle|sse|chromium]
 
 Starts ``uav-sim`` (the paper scenario, real time) as a subprocess and the daemon's ``Service``
 in this process (control socket off), waits until every aircraft has been heard, then N times:
@@ -13,12 +14,18 @@ iteration uploads. Figures (ms):
 - ``upload``: plans ready -> last ACCEPTED (MISSION_COUNT .. MISSION_ACK for 4 vehicles at once);
 - ``set_current``: ACCEPTED -> MISSION_CURRENT confirmed, not part of ``e2e``;
 plus the event loop's worst blocking while this ran. Prints one JSON document.
+
+``--web-client idle|sse|chromium`` also serves the live map (``planner_service.web``) on a free
+loopback port, with no page connected, or one (a separate process reading the event stream, or
+headless Chromium rendering it), and hands each iteration's ``CycleRecord`` to the service's
+observers as a cycle does, so that the figures include what a connected page costs the daemon.
 """
 
 from __future__ import annotations
 
 import argparse
 import asyncio
+import contextlib
 import json
 import sys
 import tempfile
@@ -29,8 +36,13 @@ from typing import Any
 
 import numpy as np
 
+from bench.browser import headless_chromium
+from planner_service.config import WebConfig
 from planner_service.demo import SitlProcess, config_for, free_udp_port
-from planner_service.service import Service
+from planner_service.planning.rhc import CyclePlan
+from planner_service.service import CycleMetrics, CycleRecord, Service
+from planner_service.uploader import UploadOutcome
+from planner_service.web.server import LiveMapServer
 from swarm_common.scenario import load_scenario
 
 PAPER = Path(__file__).resolve().parent.parent / "config" / "scenario-paper.yaml"
@@ -45,7 +57,26 @@ def _stats(xs: list[float]) -> dict[str, float]:
     }
 
 
-async def measure(profile: str, iterations: int) -> dict[str, Any]:
+WEB_CLIENTS = ("none", "idle", "sse", "chromium")
+
+
+def _record(k: int, service: Service, snap: Any, plan: CyclePlan, plan_ms: float,
+            outcomes: list[UploadOutcome]) -> CycleRecord:  # fmt: skip
+    """What ``Service._cycle`` hands its observers, for this iteration."""
+    r = plan.result
+    metrics = CycleMetrics(
+        cycle=k, t_s=round(snap.t_s, 3), started_unix=round(time.time(), 3),
+        plan_ms=round(plan_ms, 2), upload_ms=round(max(o.upload_ms for o in outcomes), 2),
+        planned=len(plan.plans), uploaded=len(outcomes), unchanged=0, pending=0, failed=0,
+        retries=sum(o.retries for o in outcomes), bytes_sent=0, overrun_ms=0.0,
+        feasible=plan.feasible, cost=None if r is None else round(float(r.cost), 5),
+        violation=None if r is None else round(r.total_violation, 5),
+        done=tuple(sorted(service.done)), silent=(), coasting=(), lost=(), operator=(),
+    )  # fmt: skip
+    return CycleRecord(metrics, snap, plan, service._report, tuple(outcomes))
+
+
+async def measure(profile: str, iterations: int, web_client: str = "none") -> dict[str, Any]:
     scenario = load_scenario(PAPER)
     with tempfile.TemporaryDirectory(prefix="e2e-") as tmp:
         port = free_udp_port()
@@ -57,8 +88,13 @@ async def measure(profile: str, iterations: int) -> dict[str, Any]:
         service = Service(config, control=False)
         e2e, plan, upload, current = [], [], [], []
         loop = asyncio.get_running_loop()
+        web: dict[str, Any] = {"client": web_client}
+        page: WebPage | None = None
         try:
             await service.start()
+            if web_client != "none":
+                page = await WebPage.open(service, web_client)
+                web["url"] = page.server.url
             while not service.tracks.all_heard():
                 await asyncio.sleep(0.05)
             for k in range(iterations):
@@ -76,9 +112,14 @@ async def measure(profile: str, iterations: int) -> dict[str, Any]:
                 plan.append((t1 - t0) * 1000.0)
                 upload.append(last_ack)
                 current.append((t2 - t1) * 1000.0 - last_ack)
+                record = _record(k, service, snap, cycle, (t1 - t0) * 1000.0, outcomes)
+                for observe in service.observers:  # as at the end of a cycle
+                    observe(record)
                 await asyncio.sleep(0.2)
             block = service.probe.max_block_ms
         finally:
+            if page is not None:
+                web.update(await page.close())
             await service.stop()
             await sitl.stop()
     return {
@@ -89,7 +130,55 @@ async def measure(profile: str, iterations: int) -> dict[str, Any]:
         "upload_ms": _stats(upload),
         "set_current_ms": _stats(current),
         "loop_max_block_ms": round(block, 2),
+        "web": web,
     }
+
+
+class WebPage:
+    """The live map served from the bench's service, with one page reading it."""
+
+    def __init__(self, server: LiveMapServer, kind: str) -> None:
+        self.server = server
+        self.kind = kind
+        self._reader: asyncio.subprocess.Process | None = None
+        self._browser: contextlib.ExitStack | None = None
+
+    @classmethod
+    async def open(cls, service: Service, kind: str) -> WebPage:
+        page = cls(LiveMapServer(service, WebConfig(port=0)), kind)
+        await page.server.start()
+        if kind == "sse":
+            page._reader = await asyncio.create_subprocess_exec(
+                sys.executable, "-m", "bench.sse_client", page.server.url,
+                stdout=asyncio.subprocess.PIPE,
+            )  # fmt: skip
+        elif kind == "chromium":
+            page._browser = await asyncio.to_thread(page._load_in_chromium)
+        deadline = time.monotonic() + 30.0
+        while kind != "idle" and not page.server.hub.clients:  # connected before iteration 0
+            if time.monotonic() > deadline:
+                raise RuntimeError(f"no {kind} page connected to {page.server.url}")
+            await asyncio.sleep(0.05)
+        return page
+
+    def _load_in_chromium(self) -> contextlib.ExitStack:
+        stack = contextlib.ExitStack()
+        driver = stack.enter_context(headless_chromium())
+        driver.get(self.server.url)
+        return stack
+
+    async def close(self) -> dict[str, Any]:
+        out: dict[str, Any] = {"messages_built": self.server.hub.built}
+        out["dropped"] = sum(c.dropped for c in self.server.hub.clients)
+        if self._reader is not None:
+            self._reader.terminate()
+            stdout, _ = await self._reader.communicate()
+            messages, size = (int(v) for v in stdout.split())
+            out.update({"messages_received": messages, "bytes_received": size})
+        if self._browser is not None:
+            await asyncio.to_thread(self._browser.close)
+        await self.server.stop()
+        return out
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -97,8 +186,17 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--profile", choices=("px4", "ardupilot", "spec"), action="append")
     p.add_argument("--iterations", type=int, default=40)
     p.add_argument("--json", type=Path)
+    p.add_argument(
+        "--web-client",
+        choices=WEB_CLIENTS,
+        default="none",
+        help="serve the live map with this page connected (default: no live map)",
+    )
     args = p.parse_args(argv)
-    results = [asyncio.run(measure(prof, args.iterations)) for prof in args.profile or ["px4"]]
+    results = [
+        asyncio.run(measure(prof, args.iterations, args.web_client))
+        for prof in args.profile or ["px4"]
+    ]
     doc = json.dumps(results if len(results) > 1 else results[0], indent=2)
     print(doc)
     if args.json is not None:

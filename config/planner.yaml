@@ -59,3 +59,7 @@ tracks:
 control_socket: /run/planner-service/control.sock  # AF_UNIX, mode 0600, for `planner-service status`
 log_level: INFO           # DEBUG | INFO | WARNING | ERROR
 time_scale: 1.0           # vehicle seconds per wall second: 1 for aircraft; uav-sim's --speed for SITL
+
+# web:                    # the read-only live map in a browser (off when this section is absent)
+#   listen: "127.0.0.1:8470"  # HOST:PORT, loopback only: the page has no authentication
+#   allow_remote: false   # true serves a non-loopback address too (logged as a warning; README)
