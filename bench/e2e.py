@@ -13,7 +13,8 @@ iteration uploads. Figures (ms):
 - ``plan``: the RHC step alone, in the worker thread;
 - ``upload``: plans ready -> last ACCEPTED (MISSION_COUNT .. MISSION_ACK for 4 vehicles at once);
 - ``set_current``: ACCEPTED -> MISSION_CURRENT confirmed, not part of ``e2e``;
-plus the event loop's worst blocking while this ran. Prints one JSON document.
+plus the event loop's worst blocking while this ran (and over the iterations alone). Prints one
+JSON document.
 
 ``--web-client idle|sse|chromium`` also serves the live map (``planner_service.web``) on a free
 loopback port, with no page connected, or one (a separate process reading the event stream, or
@@ -40,7 +41,7 @@ from bench.browser import headless_chromium
 from planner_service.config import WebConfig
 from planner_service.demo import SitlProcess, config_for, free_udp_port
 from planner_service.planning.rhc import CyclePlan
-from planner_service.service import CycleMetrics, CycleRecord, Service
+from planner_service.service import CycleMetrics, CycleRecord, LoopProbe, Service
 from planner_service.uploader import UploadOutcome
 from planner_service.web.server import LiveMapServer
 from swarm_common.scenario import load_scenario
@@ -97,6 +98,10 @@ async def measure(profile: str, iterations: int, web_client: str = "none") -> di
                 web["url"] = page.server.url
             while not service.tracks.all_heard():
                 await asyncio.sleep(0.05)
+            # The loop's worst blocking over the iterations alone (the figure above includes the
+            # start: planner processes, a browser starting, on a busy machine).
+            probe = LoopProbe()
+            probing = asyncio.create_task(probe.run(), name="iterations-probe")
             for k in range(iterations):
                 t0 = time.perf_counter()
                 snap = service.take_snapshot()
@@ -117,6 +122,9 @@ async def measure(profile: str, iterations: int, web_client: str = "none") -> di
                     observe(record)
                 await asyncio.sleep(0.2)
             block = service.probe.max_block_ms
+            probing.cancel()
+            await asyncio.gather(probing, return_exceptions=True)
+            block_iterations = probe.max_block_ms
         finally:
             if page is not None:
                 web.update(await page.close())
@@ -130,6 +138,7 @@ async def measure(profile: str, iterations: int, web_client: str = "none") -> di
         "upload_ms": _stats(upload),
         "set_current_ms": _stats(current),
         "loop_max_block_ms": round(block, 2),
+        "loop_max_block_iterations_ms": round(block_iterations, 2),
         "web": web,
     }
 
@@ -168,7 +177,12 @@ class WebPage:
         return stack
 
     async def close(self) -> dict[str, Any]:
-        out: dict[str, Any] = {"messages_built": self.server.hub.built}
+        hub = self.server.hub
+        out: dict[str, Any] = {
+            "messages_built": hub.built,
+            "build_ms_mean": round(hub.build_ms_total / hub.built, 3) if hub.built else None,
+            "build_ms_max": round(hub.build_ms_max, 3),
+        }
         out["dropped"] = sum(c.dropped for c in self.server.hub.clients)
         if self._reader is not None:
             self._reader.terminate()

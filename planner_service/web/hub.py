@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import time
 from collections import deque
 from dataclasses import dataclass, field
 
@@ -53,6 +54,8 @@ class LiveHub:
         self.events: deque[Event] = deque(maxlen=MAX_EVENTS)
         self.latest: CycleRecord | None = None
         self.built = 0  # messages serialised (once per cycle while a page is connected)
+        self.build_ms_total = 0.0  # the event loop's time spent building them
+        self.build_ms_max = 0.0
         self._message: bytes | None = None  # the latest cycle's, once built
         self._publish_scheduled = False
         self._sets: dict[str, tuple[str, ...]] = {}
@@ -135,10 +138,15 @@ class LiveHub:
             client.offer(message)
 
     def _build(self, record: CycleRecord) -> bytes:
-        self.built += 1
+        started = time.perf_counter()
         ups = self.service.uploaders
         held = {uid: up.held for uid, up in ups.items()}
         busy = {uid for uid, up in ups.items() if up.busy}
         view = cycle_view(record, self.service.config, held, busy, self.history, self.events)
         data = json.dumps(view, separators=(",", ":"), allow_nan=False)
-        return f"id: {record.metrics.cycle}\nevent: cycle\ndata: {data}\n\n".encode()
+        message = f"id: {record.metrics.cycle}\nevent: cycle\ndata: {data}\n\n".encode()
+        took_ms = (time.perf_counter() - started) * 1000.0
+        self.built += 1
+        self.build_ms_total += took_ms
+        self.build_ms_max = max(self.build_ms_max, took_ms)
+        return message
