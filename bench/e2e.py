@@ -1,7 +1,7 @@
 """End-to-end latency: position snapshot -> plan -> all four missions ACCEPTED, on loopback.
 
     python -m bench.e2e [--profile px4|ardupilot|spec] [--iterations N] [--json PATH]
-                        [--web-client none|idle|sse|chromium]
+                        [--web-client none|idle|sse|chromium [--alternate N]]
 
 Starts ``uav-sim`` (the paper scenario, real time) as a subprocess and the daemon's ``Service``
 in this process (control socket off), waits until every aircraft has been heard, then N times:
@@ -20,6 +20,9 @@ JSON document.
 loopback port, with no page connected, or one (a separate process reading the event stream, or
 headless Chromium rendering it), and hands each iteration's ``CycleRecord`` to the service's
 observers as a cycle does, so that the figures include what a connected page costs the daemon.
+With ``--alternate N`` the page is sent the state in N iterations, then not in N, and so on, in
+one run: ``web.paired`` compares the iterations after each kind (a paired comparison that the
+drift of a shared machine's load falls on alike).
 """
 
 from __future__ import annotations
@@ -77,7 +80,9 @@ def _record(k: int, service: Service, snap: Any, plan: CyclePlan, plan_ms: float
     return CycleRecord(metrics, snap, plan, service._report, tuple(outcomes))
 
 
-async def measure(profile: str, iterations: int, web_client: str = "none") -> dict[str, Any]:
+async def measure(
+    profile: str, iterations: int, web_client: str = "none", alternate: int = 0
+) -> dict[str, Any]:
     scenario = load_scenario(PAPER)
     with tempfile.TemporaryDirectory(prefix="e2e-") as tmp:
         port = free_udp_port()
@@ -102,6 +107,8 @@ async def measure(profile: str, iterations: int, web_client: str = "none") -> di
             # start: planner processes, a browser starting, on a busy machine).
             probe = LoopProbe()
             probing = asyncio.create_task(probe.run(), name="iterations-probe")
+            groups: list[bool | None] = []  # did the page get the previous iteration's state
+            updated: bool | None = None
             for k in range(iterations):
                 t0 = time.perf_counter()
                 snap = service.take_snapshot()
@@ -117,9 +124,14 @@ async def measure(profile: str, iterations: int, web_client: str = "none") -> di
                 plan.append((t1 - t0) * 1000.0)
                 upload.append(last_ack)
                 current.append((t2 - t1) * 1000.0 - last_ack)
-                record = _record(k, service, snap, cycle, (t1 - t0) * 1000.0, outcomes)
-                for observe in service.observers:  # as at the end of a cycle
-                    observe(record)
+                # What a page costs shows in the next iteration: the message is built, sent and
+                # drawn after this one's uploads, in the pause (as between a daemon's cycles).
+                groups.append(updated)
+                updated = not alternate or (k // alternate) % 2 == 0
+                if updated:
+                    record = _record(k, service, snap, cycle, (t1 - t0) * 1000.0, outcomes)
+                    for observe in service.observers:  # as at the end of a cycle
+                        observe(record)
                 await asyncio.sleep(0.2)
             block = service.probe.max_block_ms
             probing.cancel()
@@ -130,6 +142,8 @@ async def measure(profile: str, iterations: int, web_client: str = "none") -> di
                 web.update(await page.close())
             await service.stop()
             await sitl.stop()
+    if alternate and web_client != "none":
+        web["paired"] = _paired(e2e, groups)
     return {
         "profile": profile,
         "iterations": iterations,
@@ -141,6 +155,18 @@ async def measure(profile: str, iterations: int, web_client: str = "none") -> di
         "loop_max_block_iterations_ms": round(block_iterations, 2),
         "web": web,
     }
+
+
+def _paired(e2e: list[float], groups: list[bool | None]) -> dict[str, Any]:
+    """e2e of the iterations after one whose state went to the page, and of those after one
+    whose did not: alternated in blocks within one run, so that a busy machine's drift (other
+    work coming and going over minutes) falls on both alike."""
+    on = [x for x, g in zip(e2e, groups, strict=True) if g is True]
+    off = [x for x, g in zip(e2e, groups, strict=True) if g is False]
+    out: dict[str, Any] = {"with_updates": _stats(on), "without_updates": _stats(off)}
+    for q in ("p50", "p95"):
+        out[f"{q}_ratio"] = round(out["with_updates"][q] / out["without_updates"][q], 3)
+    return out
 
 
 class WebPage:
@@ -206,9 +232,17 @@ def main(argv: list[str] | None = None) -> int:
         default="none",
         help="serve the live map with this page connected (default: no live map)",
     )
+    p.add_argument(
+        "--alternate",
+        type=int,
+        default=0,
+        metavar="N",
+        help="with --web-client: the page gets the state in N iterations, then not in N, and so "
+        "on; prints e2e of both kinds and their ratio (a paired comparison on a busy machine)",
+    )
     args = p.parse_args(argv)
     results = [
-        asyncio.run(measure(prof, args.iterations, args.web_client))
+        asyncio.run(measure(prof, args.iterations, args.web_client, args.alternate))
         for prof in args.profile or ["px4"]
     ]
     doc = json.dumps(results if len(results) > 1 else results[0], indent=2)

@@ -66,10 +66,8 @@ class LiveHub:
         m = record.metrics
         self.latest = record
         self._message = None
-        self.history.append(
-            HistoryEntry(m.cycle, m.t_s, record.snapshot, Margins.of(record.plan.breakdown,
-                                                                     self.service.config))
-        )  # fmt: skip
+        margins = Margins.of(record.plan.breakdown, self.service.config)
+        self.history.append(HistoryEntry(m.cycle, m.t_s, record.snapshot, margins))
         self._note_events(record)
         if self.clients and not self._publish_scheduled:
             self._publish_scheduled = True

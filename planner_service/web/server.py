@@ -18,6 +18,7 @@ import contextlib
 import ipaddress
 import logging
 from collections.abc import Awaitable, Callable
+from dataclasses import replace
 from importlib import resources
 from pathlib import Path
 
@@ -56,9 +57,8 @@ class LiveMapServer:
 
     @property
     def url(self) -> str:
-        host = self.settings.host
-        host = f"[{host}]" if ":" in host else host
-        return f"http://{host}:{self.port}/"
+        """Where it serves (the port bound, when 0 was asked for)."""
+        return replace(self.settings, port=self.port or self.settings.port).url
 
     async def start(self) -> str:
         """Bind and serve; returns the URL. Raises OSError (port in use)."""

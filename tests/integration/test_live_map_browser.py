@@ -11,8 +11,10 @@ from __future__ import annotations
 import contextlib
 import time
 from pathlib import Path
+from typing import Any
 
 import pytest
+from selenium.webdriver.common.action_chains import ActionChains
 
 from bench.browser import (
     BrowserMissing,
@@ -23,6 +25,9 @@ from bench.browser import (
     save_screenshot,
     wait_for,
 )
+from swarm_common.geo import LocalPoint, to_geodetic
+from swarm_common.scenario import load_scenario
+from tests.integration.conftest import PAPER
 
 SPEED = "2"  # slow enough for a loaded 2-core CI machine, fast enough to see cycles advance
 OWN, ENEMIES = 4, 4  # the paper's demo
@@ -46,6 +51,8 @@ def test_live_map_in_headless_chromium(tmp_path: Path) -> None:
         for p in plans:  # each draws its waypoints, from where its UAV is
             points = p.find_element("css selector", "polyline").get_attribute("points")
             assert len(points.split()) >= 2, points
+        assert len(driver.find_elements("css selector", "circle.threat")) == ENEMIES
+        _check_coordinates(driver)
         first = cycle_shown(driver)
         assert first is not None
         time.sleep(3.0)
@@ -56,3 +63,18 @@ def test_live_map_in_headless_chromium(tmp_path: Path) -> None:
         assert (tmp_path / "live-map.png").stat().st_size > 10_000
         errors = console_errors(driver)
         assert not errors, errors
+
+
+def _check_coordinates(driver: Any) -> None:
+    """Under the cursor: km and geodetic degrees, the latter as the daemon's own conversion."""
+    svg = driver.find_element("css selector", "#map")
+    ActionChains(driver).move_to_element_with_offset(svg, 40, -60).perform()
+    text = driver.find_element("css selector", "#hover").text
+    assert "km" in text and "°" in text, text
+    origin = load_scenario(PAPER).origin  # the demo's
+    got = driver.execute_script(
+        "return enuToGeodetic(3000, -4000, 0, arguments[0])",
+        {"lat_deg": origin.lat_deg, "lon_deg": origin.lon_deg, "alt_m": origin.alt_m},
+    )
+    want = to_geodetic(LocalPoint(3.0, -4.0, 0.0), origin)
+    assert abs(got["lat"] - want.lat_deg) < 1e-8 and abs(got["lon"] - want.lon_deg) < 1e-8
