@@ -1,6 +1,6 @@
 """A screenshot of the live map for the README: headless Chromium on a running demo.
 
-    python -m bench.screenshot [--out docs/img/live-map.png] [--at-s 40] [--speed 4]
+    python -m bench.screenshot [--out docs/img/live-map.png] [--at-s 45] [--speed 4]
 
 Starts ``planner-service demo --web 0`` (daemon, SITL and HTTP, all on loopback), loads the
 page, waits until it shows vehicle time ``--at-s`` (mid-engagement: trails, plans and a few
@@ -32,7 +32,7 @@ def main(argv: list[str] | None = None) -> int:
     doc = (__doc__ or "").split("\n")[0]
     p = argparse.ArgumentParser(prog="python -m bench.screenshot", description=doc)
     p.add_argument("--out", type=Path, default=ROOT / "docs" / "img" / "live-map.png")
-    p.add_argument("--at-s", type=float, default=40.0, help="vehicle time to shoot at")
+    p.add_argument("--at-s", type=float, default=45.0, help="vehicle time to shoot at")
     p.add_argument("--speed", default="4", help="the demo's sim speed-up")
     p.add_argument("--size", default="1400x860", help="window WxH")
     args = p.parse_args(argv)
