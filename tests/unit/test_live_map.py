@@ -5,6 +5,7 @@ from __future__ import annotations
 import asyncio
 import json
 import shutil
+import socket
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -279,3 +280,36 @@ def test_a_missing_browser_says_how_to_install_it(monkeypatch: pytest.MonkeyPatc
     with pytest.raises(browser.BrowserMissing) as err, browser.headless_chromium():
         pass
     assert "apt-get install -y chromium chromium-driver" in str(err.value)
+
+
+async def test_a_page_that_stops_reading_is_dropped_without_holding_the_loop(
+    paper: Scenario, snapshot0: Snapshot, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from planner_service.web import server as server_module
+
+    monkeypatch.setattr(server_module, "WRITE_TIMEOUT_S", 0.5)
+    server, service = await _serving(paper, snapshot0)
+    loop = asyncio.get_running_loop()
+    sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)  # before connecting: a small window
+    sock.setblocking(False)
+    try:
+        await loop.sock_connect(sock, ("127.0.0.1", server.port))
+        await loop.sock_sendall(sock, b"GET /events HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n")
+        while not server.hub.clients:
+            await asyncio.sleep(0.01)
+        (page,) = server.hub.clients
+        worst, k = 0.0, 0
+        deadline = time.monotonic() + 60.0
+        while server.hub.clients:  # megabytes of state for a page that never reads
+            assert time.monotonic() < deadline, "the page that does not read was never dropped"
+            started = time.perf_counter()
+            service.observers[0](_record(k, snapshot0))
+            await asyncio.sleep(0.002)
+            worst = max(worst, time.perf_counter() - started)
+            assert page.queue.qsize() <= CLIENT_QUEUE
+            k += 1
+        assert page.dropped > 0 and worst < 0.5, (page.dropped, worst)
+    finally:
+        sock.close()
+        await server.stop()
