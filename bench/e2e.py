@@ -1,6 +1,7 @@
 """End-to-end latency: position snapshot -> plan -> all four missions ACCEPTED, on loopback.
 
     python -m bench.e2e [--profile px4|ardupilot|spec] [--iterations N] [--json PATH]
+                        [--web-client none|idle|sse|chromium [--alternate N]]
 
 Starts ``uav-sim`` (the paper scenario, real time) as a subprocess and the daemon's ``Service``
 in this process (control socket off), waits until every aircraft has been heard, then N times:
@@ -12,13 +13,23 @@ iteration uploads. Figures (ms):
 - ``plan``: the RHC step alone, in the worker thread;
 - ``upload``: plans ready -> last ACCEPTED (MISSION_COUNT .. MISSION_ACK for 4 vehicles at once);
 - ``set_current``: ACCEPTED -> MISSION_CURRENT confirmed, not part of ``e2e``;
-plus the event loop's worst blocking while this ran. Prints one JSON document.
+plus the event loop's worst blocking while this ran (and over the iterations alone). Prints one
+JSON document.
+
+``--web-client idle|sse|chromium`` also serves the live map (``planner_service.web``) on a free
+loopback port, with no page connected, or one (a separate process reading the event stream, or
+headless Chromium rendering it), and hands each iteration's ``CycleRecord`` to the service's
+observers as a cycle does, so that the figures include what a connected page costs the daemon.
+With ``--alternate N`` the page is sent the state in N iterations, then not in N, and so on, in
+one run: ``web.paired`` compares the iterations after each kind (a paired comparison that the
+drift of a shared machine's load falls on alike).
 """
 
 from __future__ import annotations
 
 import argparse
 import asyncio
+import contextlib
 import json
 import sys
 import tempfile
@@ -29,8 +40,13 @@ from typing import Any
 
 import numpy as np
 
+from bench.browser import headless_chromium
+from planner_service.config import WebConfig
 from planner_service.demo import SitlProcess, config_for, free_udp_port
-from planner_service.service import Service
+from planner_service.planning.rhc import CyclePlan
+from planner_service.service import CycleMetrics, CycleRecord, LoopProbe, Service
+from planner_service.uploader import UploadOutcome
+from planner_service.web.server import LiveMapServer
 from swarm_common.scenario import load_scenario
 
 PAPER = Path(__file__).resolve().parent.parent / "config" / "scenario-paper.yaml"
@@ -45,7 +61,28 @@ def _stats(xs: list[float]) -> dict[str, float]:
     }
 
 
-async def measure(profile: str, iterations: int) -> dict[str, Any]:
+WEB_CLIENTS = ("none", "idle", "sse", "chromium")
+
+
+def _record(k: int, service: Service, snap: Any, plan: CyclePlan, plan_ms: float,
+            outcomes: list[UploadOutcome]) -> CycleRecord:  # fmt: skip
+    """What ``Service._cycle`` hands its observers, for this iteration."""
+    r = plan.result
+    metrics = CycleMetrics(
+        cycle=k, t_s=round(snap.t_s, 3), started_unix=round(time.time(), 3),
+        plan_ms=round(plan_ms, 2), upload_ms=round(max(o.upload_ms for o in outcomes), 2),
+        planned=len(plan.plans), uploaded=len(outcomes), unchanged=0, pending=0, failed=0,
+        retries=sum(o.retries for o in outcomes), bytes_sent=0, overrun_ms=0.0,
+        feasible=plan.feasible, cost=None if r is None else round(float(r.cost), 5),
+        violation=None if r is None else round(r.total_violation, 5),
+        done=tuple(sorted(service.done)), silent=(), coasting=(), lost=(), operator=(),
+    )  # fmt: skip
+    return CycleRecord(metrics, snap, plan, service._report, tuple(outcomes))
+
+
+async def measure(
+    profile: str, iterations: int, web_client: str = "none", alternate: int = 0
+) -> dict[str, Any]:
     scenario = load_scenario(PAPER)
     with tempfile.TemporaryDirectory(prefix="e2e-") as tmp:
         port = free_udp_port()
@@ -57,10 +94,21 @@ async def measure(profile: str, iterations: int) -> dict[str, Any]:
         service = Service(config, control=False)
         e2e, plan, upload, current = [], [], [], []
         loop = asyncio.get_running_loop()
+        web: dict[str, Any] = {"client": web_client}
+        page: WebPage | None = None
         try:
             await service.start()
+            if web_client != "none":
+                page = await WebPage.open(service, web_client)
+                web["url"] = page.server.url
             while not service.tracks.all_heard():
                 await asyncio.sleep(0.05)
+            # The loop's worst blocking over the iterations alone (the figure above includes the
+            # start: planner processes, a browser starting, on a busy machine).
+            probe = LoopProbe()
+            probing = asyncio.create_task(probe.run(), name="iterations-probe")
+            groups: list[bool | None] = []  # did the page get the previous iteration's state
+            updated: bool | None = None
             for k in range(iterations):
                 t0 = time.perf_counter()
                 snap = service.take_snapshot()
@@ -76,11 +124,26 @@ async def measure(profile: str, iterations: int) -> dict[str, Any]:
                 plan.append((t1 - t0) * 1000.0)
                 upload.append(last_ack)
                 current.append((t2 - t1) * 1000.0 - last_ack)
+                # What a page costs shows in the next iteration: the message is built, sent and
+                # drawn after this one's uploads, in the pause (as between a daemon's cycles).
+                groups.append(updated)
+                updated = not alternate or (k // alternate) % 2 == 0
+                if updated:
+                    record = _record(k, service, snap, cycle, (t1 - t0) * 1000.0, outcomes)
+                    for observe in service.observers:  # as at the end of a cycle
+                        observe(record)
                 await asyncio.sleep(0.2)
             block = service.probe.max_block_ms
+            probing.cancel()
+            await asyncio.gather(probing, return_exceptions=True)
+            block_iterations = probe.max_block_ms
         finally:
+            if page is not None:
+                web.update(await page.close())
             await service.stop()
             await sitl.stop()
+    if alternate and web_client != "none":
+        web["paired"] = _paired(e2e, groups)
     return {
         "profile": profile,
         "iterations": iterations,
@@ -89,7 +152,73 @@ async def measure(profile: str, iterations: int) -> dict[str, Any]:
         "upload_ms": _stats(upload),
         "set_current_ms": _stats(current),
         "loop_max_block_ms": round(block, 2),
+        "loop_max_block_iterations_ms": round(block_iterations, 2),
+        "web": web,
     }
+
+
+def _paired(e2e: list[float], groups: list[bool | None]) -> dict[str, Any]:
+    """e2e of the iterations after one whose state went to the page, and of those after one
+    whose did not: alternated in blocks within one run, so that a busy machine's drift (other
+    work coming and going over minutes) falls on both alike."""
+    on = [x for x, g in zip(e2e, groups, strict=True) if g is True]
+    off = [x for x, g in zip(e2e, groups, strict=True) if g is False]
+    out: dict[str, Any] = {"with_updates": _stats(on), "without_updates": _stats(off)}
+    for q in ("p50", "p95"):
+        out[f"{q}_ratio"] = round(out["with_updates"][q] / out["without_updates"][q], 3)
+    return out
+
+
+class WebPage:
+    """The live map served from the bench's service, with one page reading it."""
+
+    def __init__(self, server: LiveMapServer, kind: str) -> None:
+        self.server = server
+        self.kind = kind
+        self._reader: asyncio.subprocess.Process | None = None
+        self._browser: contextlib.ExitStack | None = None
+
+    @classmethod
+    async def open(cls, service: Service, kind: str) -> WebPage:
+        page = cls(LiveMapServer(service, WebConfig(port=0)), kind)
+        await page.server.start()
+        if kind == "sse":
+            page._reader = await asyncio.create_subprocess_exec(
+                sys.executable, "-m", "bench.sse_client", page.server.url,
+                stdout=asyncio.subprocess.PIPE,
+            )  # fmt: skip
+        elif kind == "chromium":
+            page._browser = await asyncio.to_thread(page._load_in_chromium)
+        deadline = time.monotonic() + 30.0
+        while kind != "idle" and not page.server.hub.clients:  # connected before iteration 0
+            if time.monotonic() > deadline:
+                raise RuntimeError(f"no {kind} page connected to {page.server.url}")
+            await asyncio.sleep(0.05)
+        return page
+
+    def _load_in_chromium(self) -> contextlib.ExitStack:
+        stack = contextlib.ExitStack()
+        driver = stack.enter_context(headless_chromium())
+        driver.get(self.server.url)
+        return stack
+
+    async def close(self) -> dict[str, Any]:
+        hub = self.server.hub
+        out: dict[str, Any] = {
+            "messages_built": hub.built,
+            "build_ms_mean": round(hub.build_ms_total / hub.built, 3) if hub.built else None,
+            "build_ms_max": round(hub.build_ms_max, 3),
+        }
+        out["dropped"] = sum(c.dropped for c in self.server.hub.clients)
+        if self._reader is not None:
+            self._reader.terminate()
+            stdout, _ = await self._reader.communicate()
+            messages, size = (int(v) for v in stdout.split())
+            out.update({"messages_received": messages, "bytes_received": size})
+        if self._browser is not None:
+            await asyncio.to_thread(self._browser.close)
+        await self.server.stop()
+        return out
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -97,8 +226,25 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--profile", choices=("px4", "ardupilot", "spec"), action="append")
     p.add_argument("--iterations", type=int, default=40)
     p.add_argument("--json", type=Path)
+    p.add_argument(
+        "--web-client",
+        choices=WEB_CLIENTS,
+        default="none",
+        help="serve the live map with this page connected (default: no live map)",
+    )
+    p.add_argument(
+        "--alternate",
+        type=int,
+        default=0,
+        metavar="N",
+        help="with --web-client: the page gets the state in N iterations, then not in N, and so "
+        "on; prints e2e of both kinds and their ratio (a paired comparison on a busy machine)",
+    )
     args = p.parse_args(argv)
-    results = [asyncio.run(measure(prof, args.iterations)) for prof in args.profile or ["px4"]]
+    results = [
+        asyncio.run(measure(prof, args.iterations, args.web_client, args.alternate))
+        for prof in args.profile or ["px4"]
+    ]
     doc = json.dumps(results if len(results) > 1 else results[0], indent=2)
     print(doc)
     if args.json is not None:

@@ -64,3 +64,6 @@ records:                  # flight records (README "Flight records"); no section
   dir: /var/log/planner-service  # systemd's LogsDirectory=; relative paths: to this file
   keep: 20                # tlog files kept (the oldest deleted as a new one starts)
   max_mb: 64              # a tlog this big goes on in <run>.part2.tlog, ...
+# web:                    # the read-only live map in a browser (off when this section is absent)
+#   listen: "127.0.0.1:8470"  # HOST:PORT, loopback only: the page has no authentication
+#   allow_remote: false   # true serves a non-loopback address too (logged as a warning; README)
