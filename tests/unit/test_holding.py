@@ -10,7 +10,12 @@ into the gap between the two, and shot down 16 s later.
 import math
 from dataclasses import replace
 
-from planner_service.planning.holding import _leg_cpa, holding_point
+from planner_service.planning.holding import (
+    EscapeCheck,
+    _escape_deficits,
+    _leg_cpa,
+    holding_point,
+)
 from planner_service.planning.problem import TIER_CRITICAL, TIER_ESCAPE
 from planner_service.planning.rhc import RhcPlanner
 from planner_service.planning.snapshot import EnemyState, OwnState, Snapshot
@@ -72,3 +77,21 @@ def test_a_pincered_uav_gets_a_plan_that_keeps_its_escape(paper):
     assert plan.breakdown is not None
     assert plan.breakdown.tiers[TIER_CRITICAL] == 0.0
     assert plan.breakdown.tiers[TIER_ESCAPE] == 0.0
+
+
+def test_a_holding_leg_keeps_the_escape_when_a_leg_that_does_exists(paper):
+    """Heading north 2.3 km from the east edge, an enemy 4.5 km west closing at 206 m/s: the
+    leg that is clear of it on its present course (a U-turn to the south, 15 s at 12 deg/s,
+    through the enemy's reach if it turns now) breaks the escape tier, and one that does not
+    exists (out to the north-east). Ranking by the closest approach alone chose the U-turn; a
+    UAV of gen-s7-015 flown so was shot down at t = 105.6 s."""
+    p, rules = paper.planner, paper.rules
+    uav = (9.0, -1.5)
+    enemy = (EnemyState("E", 4.5, -1.5, 0.2, 0.05),)
+    check = EscapeCheck(rules.enemy_missile_range_km, 15.0, math.radians(12.0))
+    args = (uav, math.pi / 2, enemy, 0.2, p.holding_radius_km, 11.266 - p.holding_margin_km)
+    kw = {"safe_km": rules.threat_radius_km, "area_half_width_km": 11.266 - p.aim_margin_km}
+    chosen = holding_point(*args, **kw, escape=check)
+    assert _escape_deficits(uav, math.pi / 2, [chosen], 0.2, enemy, check) == [0.0]
+    blind = holding_point(*args, **kw)
+    assert _escape_deficits(uav, math.pi / 2, [blind], 0.2, enemy, check)[0] > 1.0
