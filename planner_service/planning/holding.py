@@ -85,6 +85,7 @@ def holding_point(
         edge = [_clipped(position, c, area_half_width_km) for c in around]
         pool = inside + [c for c in edge if c is not None and c not in inside and
                          math.dist(position, c) >= radius_km / 2.0]  # fmt: skip
+        pool = pool or [_clamp(c, half_width_km) for c in around]  # outside: back in
 
     deficits = _escape_deficits(position, heading_rad, pool, speed_kmps, live, escape)
     trapped = dict(zip(pool, deficits, strict=True))

@@ -95,3 +95,17 @@ def test_a_holding_leg_keeps_the_escape_when_a_leg_that_does_exists(paper):
     assert _escape_deficits(uav, math.pi / 2, [chosen], 0.2, enemy, check) == [0.0]
     blind = holding_point(*args, **kw)
     assert _escape_deficits(uav, math.pi / 2, [blind], 0.2, enemy, check)[0] > 1.0
+
+
+def test_a_uav_outside_the_area_is_held_back_inside_it(paper):
+    """Blown out of the area (fleeing an enemy ranks above the area): 3 km beyond the east
+    edge, heading out. No point of the circle lies inside, and no leg from outside can be cut
+    at the edge; the candidates clamped into the area bring it back (an empty pool had sent it
+    to its own position, and it flew on straight out of the area for good)."""
+    p = paper.planner
+    point = holding_point(
+        (14.3, 0.0), 0.0, (EnemyState("E", -5.0, 0.0),), 0.2, p.holding_radius_km,
+        HALF_WIDTH_KM - p.holding_margin_km, safe_km=paper.rules.threat_radius_km,
+        area_half_width_km=HALF_WIDTH_KM - p.aim_margin_km,
+    )  # fmt: skip
+    assert max(abs(point[0]), abs(point[1])) <= HALF_WIDTH_KM - p.holding_margin_km + 1e-9
