@@ -12,6 +12,7 @@ from pathlib import Path
 
 from sim.dropout import Dropout, parse_dropout
 from sim.enemies import EnemyFeed
+from sim.kill import Kill, check_kills, parse_kill
 from sim.link import Faults, OutAddress, parse_out
 from sim.profiles import PROFILES
 from sim.runner import LinkInfo, Sim, SimConfig
@@ -34,6 +35,13 @@ def _out(text: str) -> OutAddress:
 def _dropout(text: str) -> Dropout:
     try:
         return parse_dropout(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def _kill(text: str) -> Kill:
+    try:
+        return parse_kill(text)
     except ValueError as exc:
         raise argparse.ArgumentTypeError(str(exc)) from None
 
@@ -153,6 +161,16 @@ def build_parser() -> argparse.ArgumentParser:
         "time; it flies on. Repeat for several",
     )
     p.add_argument(
+        "--kill",
+        action="append",
+        type=_kill,
+        default=[],
+        metavar="SYSID:T",
+        help="shoot this own UAV down at T s of sim time: it stops flying and reporting for "
+        "good, and the truth log records it lost (by kill); the engagement goes on. Repeat for "
+        "several",
+    )
+    p.add_argument(
         "--signing-key",
         type=Path,
         metavar="FILE",
@@ -176,6 +194,11 @@ def main(argv: list[str] | None = None) -> int:
     except ConfigError as exc:
         print(f"uav-sim: error: {exc}", file=sys.stderr)
         return 2
+    try:
+        check_kills(args.kill, [o.sysid for o in scenario.own])
+    except ValueError as exc:
+        print(f"uav-sim: error: {exc}", file=sys.stderr)
+        return 2
     signing = None
     if args.signing_key is not None:
         try:
@@ -195,6 +218,7 @@ def main(argv: list[str] | None = None) -> int:
         faults=Faults(args.loss, args.delay_ms / 1000.0, args.jitter_ms / 1000.0, args.dup),
         signing=signing,
         dropouts=tuple(args.dropout),
+        kills=tuple(args.kill),
     )
     try:
         sim = Sim(config)
@@ -223,6 +247,7 @@ def ready_line(sim: Sim, links: list[LinkInfo]) -> str:
             "enemies": {e.id: e.sysid for e in c.scenario.enemies},
             "signing": c.signing is not None,
             "dropouts": [vars(d) for d in c.dropouts],
+            "kills": [vars(k) for k in c.kills],
         }
     )
 

@@ -3,6 +3,11 @@
 Rules (DESIGN.md decisions 1 and 9): a strike when an own UAV has its live target within
 ``strike_range_km`` (the target then stops); an own UAV is lost inside a live enemy's
 ``enemy_missile_range_km``; the engagement ends when all strikes are done or a UAV is lost.
+A UAV's target is whatever ``OwnUav.target`` says at that tick: the scenario's under
+``assignment: fixed``, the planner's current assignment under ``auto`` (the runner hands it on),
+and under ``auto`` all strikes are done when every enemy is struck. A UAV shot down on command
+(``kill``, ``sim/kill.py``) is lost without ending the engagement: the others fight on, and a
+wreck neither strikes, nor is threatened, nor keeps separation.
 
 Constraint checks on the flown tracks, each counted as episodes (a UAV entering the violated
 state, with when it began and its worst in ``episodes``):
@@ -24,7 +29,7 @@ from collections import deque
 from dataclasses import dataclass, field
 from itertools import pairwise
 
-from sim.world import TICK_S, Event, World, wrap_pi
+from sim.world import TICK_S, Aircraft, Event, OwnUav, World, wrap_pi
 
 VIOLATION_KINDS = ("threat", "separation", "yaw", "boundary")
 YAW_TOLERANCE_DEG = 0.01  # mission items are degE7 (1 cm): their turns are good to ~1e-5 deg
@@ -68,7 +73,9 @@ class Verdict:
     min_threat_distance_km: float
     min_separation_km: float
     max_turn_deg: float  # flown, over any S_min of track (for reference: not a check)
-    lost: list[str] = field(default_factory=list)
+    lost: list[str] = field(default_factory=list)  # to an enemy's missile: ends the engagement
+    killed: list[str] = field(default_factory=list)  # shot down on command (sim/kill.py)
+    struck_by: dict[str, str] = field(default_factory=dict)  # enemy -> the UAV that struck it
     episodes: list[Episode] = field(default_factory=list)
     plans_judged: int = 0
 
@@ -82,6 +89,9 @@ class Referee:
         self.rules = s.rules
         self.strike_time: dict[str, float | None] = {u.id: None for u in world.own}
         self.lost: list[str] = []
+        self.killed: list[str] = []
+        self.struck_by: dict[str, str] = {}
+        self.auto = s.planner.assignment == "auto"
         self.outcome = "running"
         self.end_time = 0.0
         self.violations = dict.fromkeys(VIOLATION_KINDS, 0)
@@ -103,15 +113,21 @@ class Referee:
         if self.ended:
             return []
         w, t, events = self.world, self.world.t, []
-        for uav in w.own:
-            target = w.enemy(uav.target)
+        flying = [u for u in w.own if u.alive]
+        for uav in flying:
+            target = self._hunted(uav)
+            if target is None:
+                continue
             in_range = uav.distance_to(target) <= self.rules.strike_range_km
             if not uav.done and target.alive and in_range:
                 uav.done = True
                 target.alive = False
-                self.strike_time[uav.id] = round(t, 3)
+                # Under auto a UAV may strike again: its first strike time is kept.
+                if self.strike_time[uav.id] is None:
+                    self.strike_time[uav.id] = round(t, 3)
+                self.struck_by[target.id] = uav.id
                 events.append(Event(t, "strike", uav.id, {"target": target.id}))
-        for uav in w.own:
+        for uav in flying:
             for enemy in w.enemies:
                 if enemy.alive and uav.distance_to(enemy) <= self.rules.enemy_missile_range_km:
                     self.lost.append(uav.id)
@@ -120,11 +136,41 @@ class Referee:
         self._check_constraints()
         if self.lost:
             self._end("lost", t, events)
-        elif all(u.done for u in w.own):
+        elif self._all_struck():
             self._end("success", t, events)
         elif t + 1e-9 >= w.scenario.max_time_s:
             self._end("timeout", t, events)
         return events
+
+    def _hunted(self, uav: OwnUav) -> Aircraft | None:
+        """The enemy a strike of this UAV is credited on: its target; under auto, for a UAV
+        whose target the sim is not told (the SITL: the daemon's assignment stays on the
+        ground), the nearest live enemy, since every enemy is then the swarm's target."""
+        if uav.target:
+            return self.world.enemy(uav.target)
+        live = [e for e in self.world.enemies if e.alive]
+        if not self.auto or not live:
+            return None
+        return min(live, key=uav.distance_to)
+
+    def _all_struck(self) -> bool:
+        """Fixed: every UAV's strike done (a wreck's target stays alive: a timeout). Auto: every
+        enemy struck, by whoever hunted it."""
+        w = self.world
+        if self.auto:
+            return not any(e.alive for e in w.enemies)
+        return all(u.done for u in w.own)
+
+    def kill(self, uav_id: str) -> list[Event]:
+        """Shoot one own UAV down now (``--kill``): it stops, and is recorded as lost."""
+        uav = next(u for u in self.world.own if u.id == uav_id)
+        if not uav.alive or self.ended:
+            return []
+        uav.alive = False
+        self.killed.append(uav_id)
+        for key in [k for k in self._open if uav_id in k[1:]]:
+            self._flag(key, False)  # a wreck's episodes end with it
+        return [Event(self.world.t, "lost", uav_id, {"by": "kill"})]
 
     def _end(self, outcome: str, t: float, events: list[Event]) -> None:
         self.outcome = outcome
@@ -161,9 +207,10 @@ class Referee:
     def _check_constraints(self) -> None:
         w, r = self.world, self.rules
         half = w.scenario.area_half_width_km
-        for uav in w.own:
+        flying = [u for u in w.own if u.alive]
+        for uav in flying:
             for enemy in w.enemies:
-                if enemy.alive and enemy.id != uav.target:
+                if enemy.alive and enemy.id != uav.target and (uav.target or not self.auto):
                     d = uav.distance_to(enemy)
                     self.min_threat_distance_km = min(self.min_threat_distance_km, d)
                     self._flag(("threat", uav.id, enemy.id), d < r.threat_radius_km, d)
@@ -172,8 +219,8 @@ class Referee:
             self._headings[uav.id].append(uav.heading_rad)
             turn = abs(math.degrees(self._unwrapped_window(uav.id)))
             self.max_turn_deg = max(self.max_turn_deg, turn)
-        for i, a in enumerate(w.own):
-            for b in w.own[i + 1 :]:
+        for i, a in enumerate(flying):
+            for b in flying[i + 1 :]:
                 d = a.distance_to(b)
                 self.min_separation_km = min(self.min_separation_km, d)
                 self._flag(("separation", a.id, b.id), d < r.min_separation_km, d)
@@ -193,6 +240,8 @@ class Referee:
             min_separation_km=self.min_separation_km,
             max_turn_deg=self.max_turn_deg,
             lost=list(self.lost),
+            killed=list(self.killed),
+            struck_by=dict(self.struck_by),
             episodes=list(self.episodes),
             plans_judged=self.plans_judged,
         )

@@ -16,6 +16,7 @@ from pathlib import Path
 
 from sim.dropout import Dropout, GatedTransmit, silenced
 from sim.enemies import EnemyFeed, EnemyReporter
+from sim.kill import Kill, killed
 from sim.link import Faults, LinkSet, OutAddress, Route, UdpLink
 from sim.mission_server import MissionResult
 from sim.profiles import Profile
@@ -48,6 +49,7 @@ class SimConfig:
     faults: Faults = field(default_factory=Faults)
     signing: Signing | None = None  # sign everything sent, refuse unsigned/forged/replayed input
     dropouts: tuple[Dropout, ...] = ()
+    kills: tuple[Kill, ...] = ()  # shot down at T: stops flying and reporting for good
 
 
 @dataclass(frozen=True)
@@ -95,11 +97,12 @@ class Sim:
         self.behind_warned = False
 
     def _radio(self, sysid: int) -> GatedTransmit:
-        """A vehicle's transmitter, silent while one of its dropouts lasts."""
+        """A vehicle's transmitter, silent while one of its dropouts lasts, and once killed."""
         return GatedTransmit(self.links, lambda: not self.silent(sysid))
 
     def silent(self, sysid: int) -> bool:
-        return silenced(self.config.dropouts, sysid, self.world.t)
+        t = self.world.t
+        return silenced(self.config.dropouts, sysid, t) or killed(self.config.kills, sysid, t)
 
     async def start(self) -> list[LinkInfo]:
         infos = []
@@ -149,6 +152,9 @@ class Sim:
         """One tick: step, judge, log the truth, send the streams."""
         self.tick += 1
         events = self.world.step(TICK_S)
+        for v in self.vehicles:
+            if v.alive and killed(self.config.kills, v.sysid, self.world.t):
+                events += self.referee.kill(v.uav.id)
         events += self.referee.judge()
         for e in events:
             self._on_event(e)
@@ -166,7 +172,7 @@ class Sim:
             self._by_id[e.id].on_reached(seq)
             return
         if e.kind == "lost":
-            self._by_id[e.id].shoot_down()
+            self._by_id[e.id].shoot_down()  # a kill's vehicle is down already: idempotent
         log.info("t=%.1f %s %s %s", e.t, e.kind, e.id, e.detail)
         if self.truth is not None:
             self.truth.event(e.t, e.kind, e.id or None, **e.detail)

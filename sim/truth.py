@@ -2,10 +2,12 @@
 
 Records (issue 3): first ``scenario`` (the rules and who is who), then ``state`` at every world tick
 (10 per sim second: position and paper-convention heading of every aircraft), and ``event`` records
-(strike, lost, mission_accepted, mission_rejected, mode, end). An engagement is judged from this
-file, never from the planner's belief. ``mission_accepted`` carries ``items``: the mission the
-vehicle now holds, [x_km, y_km] in the local frame (ArduPilot's home excluded), so that the plans
-are judged too (eq. 1-2).
+(strike, lost, mission_accepted, mission_rejected, mode, end). A ``strike`` names who
+struck whom: ``{"event":"strike","id":"UAV0","target":"ENEMY2"}``; a ``lost`` names what took
+it: ``"by"`` an enemy's id, or ``"kill"`` for a UAV shot down on command (``--kill``). An
+engagement is judged from this file, never from the planner's belief. ``mission_accepted``
+carries ``items``: the mission the vehicle now holds, [x_km, y_km] in the local frame
+(ArduPilot's home excluded), so that the plans are judged too (eq. 1-2).
 
 Every own UAV starts in its mission mode; a ``mode`` event marks each change after that:
 ``{"type":"event","t":..,"event":"mode","id":"UAV1","mode":"LOITER","mission":false,
@@ -49,6 +51,7 @@ class TruthLog:
                 "max_time_s": s.max_time_s,
                 "tick_s": TICK_S,
                 "area_half_width_km": s.area_half_width_km,
+                "assignment": s.planner.assignment,  # auto: a target "" is the planner's
                 "own": [{"id": o.id, "sysid": o.sysid, "target": o.target} for o in s.own],
                 "enemies": [{"id": e.id, "sysid": e.sysid} for e in s.enemies],
             }

@@ -69,6 +69,7 @@ class _State:
     t: float
     pos: dict[str, tuple[float, float]]
     heading_deg: dict[str, float]
+    alive: dict[str, bool] = field(default_factory=dict)  # own UAVs down (lost, killed): False
 
 
 class TruthJudge:
@@ -76,6 +77,9 @@ class TruthJudge:
         self.s = scenario
         self.own = [o["id"] for o in scenario["own"]]
         self.target = {o["id"]: o["target"] for o in scenario["own"]}
+        # Under auto the truth holds no assignment for a UAV without a named target: as the
+        # referee (sim/referee.py), its strike is on the nearest live enemy.
+        self.auto = scenario.get("assignment", "fixed") == "auto"
         self.enemies = [e["id"] for e in scenario["enemies"]]
         self.done: set[str] = set()
         self.struck: set[str] = set()
@@ -105,14 +109,18 @@ class TruthJudge:
             return
         s, t = self.s, st.t
         self.t = t
-        for u in self.own:
-            tgt = self.target[u]
-            hunting = u not in self.done and tgt not in self.struck
-            if hunting and _dist(st.pos[u], st.pos[tgt]) <= s["strike_range_km"]:
-                self.done.add(u)
+        flying = [u for u in self.own if st.alive.get(u, True)]
+        for u in flying:
+            tgt = self._hunted(u, st)
+            if tgt is None or u in self.done or tgt in self.struck:
+                continue
+            if _dist(st.pos[u], st.pos[tgt]) <= s["strike_range_km"]:
                 self.struck.add(tgt)
-                self.strike_time[u] = round(t, 3)
-        for u in self.own:
+                if not self.auto:
+                    self.done.add(u)
+                if self.strike_time[u] is None:
+                    self.strike_time[u] = round(t, 3)
+        for u in flying:
             for e in self.enemies:
                 if (
                     e not in self.struck
@@ -123,10 +131,23 @@ class TruthJudge:
         self._constraints(st)
         if self.lost:
             self._end("lost", t)
-        elif len(self.done) == len(self.own):
+        elif self._all_struck():
             self._end("success", t)
         elif t + 1e-9 >= s["max_time_s"]:
             self._end("timeout", t)
+
+    def _all_struck(self) -> bool:
+        if self.auto:
+            return len(self.struck) == len(self.enemies)
+        return len(self.done) == len(self.own)
+
+    def _hunted(self, u: str, st: _State) -> str | None:
+        if self.target[u]:
+            return str(self.target[u])
+        live = [e for e in self.enemies if e not in self.struck]
+        if not self.auto or not live:
+            return None
+        return min(live, key=lambda e: _dist(st.pos[u], st.pos[e]))
 
     def _end(self, outcome: str, t: float) -> None:
         self.outcome, self.end_time = outcome, t
@@ -159,9 +180,12 @@ class TruthJudge:
     def _constraints(self, st: _State) -> None:
         s = self.s
         half = s["area_half_width_km"]
-        for u in self.own:
+        flying = [u for u in self.own if st.alive.get(u, True)]
+        for u in flying:
             for e in self.enemies:
-                if e not in self.struck and e != self.target[u]:
+                # Under auto a UAV with no named target hunts them all (_hunted).
+                hunted = e == self.target[u] or (self.auto and not self.target[u])
+                if e not in self.struck and not hunted:
                     d = _dist(st.pos[u], st.pos[e])
                     self.min_threat = min(self.min_threat, d)
                     self._flag(("threat", u, e), d < s["threat_radius_km"])
@@ -171,8 +195,8 @@ class TruthJudge:
             hist.append(st.heading_deg[u])
             turn = abs(sum(_wrap_deg(b - a) for a, b in pairwise(hist)))
             self.max_turn = max(self.max_turn, turn)
-        for i, a in enumerate(self.own):
-            for b in self.own[i + 1 :]:
+        for i, a in enumerate(flying):
+            for b in flying[i + 1 :]:
                 d = _dist(st.pos[a], st.pos[b])
                 self.min_sep = min(self.min_sep, d)
                 self._flag(("separation", a, b), d < s["min_separation_km"])
@@ -214,7 +238,7 @@ def judge_truth(path: str | Path) -> Judgement:
             elif kind == "event" and rec.get("event") == "end":
                 sim_outcome = rec.get("outcome")
             elif kind == "event" and rec.get("event") == "strike":
-                sim_strikes[rec["id"]] = rec["t"]
+                sim_strikes.setdefault(rec["id"], rec["t"])  # under auto: its first
     if judge is None:
         raise ValueError(f"{path}: no scenario record: not a truth log")
     return Judgement(
@@ -234,11 +258,13 @@ def judge_truth(path: str | Path) -> Judgement:
 
 
 def _state(rec: dict[str, Any]) -> _State:
-    pos, heading = {}, {}
+    pos, heading, alive = {}, {}, {}
     for a in rec["aircraft"]:
         pos[a["id"]] = (float(a["x_km"]), float(a["y_km"]))
         heading[a["id"]] = float(a["heading_deg"])
-    return _State(float(rec["t"]), pos, heading)
+        if a.get("side") == "own":
+            alive[a["id"]] = bool(a.get("alive", True))
+    return _State(float(rec["t"]), pos, heading, alive)
 
 
 def _dist(a: tuple[float, float], b: tuple[float, float]) -> float:

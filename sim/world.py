@@ -116,6 +116,13 @@ class OwnUav(Aircraft):
         self.mission = list(waypoints)
         self.current = min(max(current, 0), len(self.mission))
 
+    def hunt(self, target: str) -> None:
+        """Hunt ``target`` from now on (the planner's assignment, under auto). A UAV given a new
+        target is hunting again: its strike on the old one is behind it."""
+        if target and target != self.target:
+            self.target = target
+            self.done = False
+
     def set_steering(self, steering: Steering) -> None:
         """Enter a mode's behaviour (again): LOITER holds here, RTL starts for home."""
         self.steering = steering

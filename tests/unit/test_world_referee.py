@@ -88,3 +88,16 @@ def test_separation_and_boundary_are_counted_as_episodes(paper):
     assert ref.violations["separation"] == 1
     assert ref.violations["boundary"] == 2
     assert ref.min_separation_km == pytest.approx(0.5)
+
+
+def test_a_kill_is_a_loss_the_engagement_goes_on_after(paper):
+    w = World(paper, 1)
+    ref = Referee(w)
+    events = ref.kill("UAV1")
+    assert [(e.kind, e.id, e.detail) for e in events] == [("lost", "UAV1", {"by": "kill"})]
+    assert not w.own[1].alive and ref.killed == ["UAV1"] and ref.kill("UAV1") == []
+    x, y = w.own[1].x_km, w.own[1].y_km
+    fly(w, ref, 2.0)
+    assert (w.own[1].x_km, w.own[1].y_km) == (x, y)  # a wreck does not fly
+    assert ref.outcome == "running" and ref.verdict().killed == ["UAV1"]
+    assert ref.verdict().lost == []
