@@ -69,6 +69,13 @@ def _parser() -> argparse.ArgumentParser:
         "model; judged by the sim's referee on the flown tracks.",
     )
     _engagement_args(sim)
+    sim.add_argument(
+        "--kill",
+        action="append",
+        default=[],
+        metavar="SYSID:T",
+        help="shoot this own UAV down at T s (as uav-sim --kill); repeat for several",
+    )
     sim.set_defaults(handler=_cmd_simulate)
 
     conv = sub.add_parser(
@@ -168,6 +175,13 @@ def _parser() -> argparse.ArgumentParser:
         default=[],
         metavar="SYSID:START_S:DURATION_S",
         help="silence one UAV's link for a while (sim time); repeat for several",
+    )
+    faults.add_argument(
+        "--kill",
+        action="append",
+        default=[],
+        metavar="SYSID:T",
+        help="shoot one UAV down at T s of sim time (uav-sim --kill); repeat for several",
     )
     demo.add_argument(
         "--signing",
@@ -290,9 +304,15 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     # daemon.
     from planner_service.runtime import tune_for_planning
     from planner_service.simulate import run_engagement
+    from sim.kill import check_kills, parse_kill
 
     tune_for_planning()
     scenario = load_scenario(args.scenario)
+    try:
+        kills = [parse_kill(k) for k in args.kill]
+        check_kills(kills, [o.sysid for o in scenario.own])
+    except ValueError as exc:
+        raise OutputError(f"--kill: {exc}") from None
     _check_writable(args.json, args.plot)
     if args.plot is not None:
         report.require_matplotlib()
@@ -310,6 +330,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         dt_s=args.dt,
         keep_plans=args.plot is not None,
         on_cycle=None if args.quiet else _progress_line,
+        kills=kills,
     )
     summary = result.summary()
     summary.update({"scenario": scenario.name, "algorithm": algo, "seed": args.seed})
@@ -467,6 +488,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
         jitter_ms=args.jitter_ms,
         dup=args.dup,
         dropouts=tuple(args.dropout),
+        kills=tuple(args.kill),
         signing=args.signing,
         records=args.records,
     )

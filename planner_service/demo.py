@@ -63,6 +63,7 @@ class DemoOptions:
     jitter_ms: float = 0.0
     dup: float = 0.0
     dropouts: tuple[str, ...] = ()  # uav-sim --dropout SYSID:START_S:DURATION_S
+    kills: tuple[str, ...] = ()  # uav-sim --kill SYSID:T
     signing: bool = False  # a fresh key (mode 0600) for both sides, signing required
     records: Path | None = None  # keep the flight records (tlog, planner log) in this dir
 
@@ -75,6 +76,8 @@ class DemoOptions:
         args += ["--jitter-ms", str(self.jitter_ms), "--dup", str(self.dup)]
         for d in self.dropouts:
             args += ["--dropout", d]
+        for k in self.kills:
+            args += ["--kill", k]
         return args
 
 
@@ -349,6 +352,7 @@ def _reliability(options: DemoOptions, status: dict[str, Any]) -> dict[str, Any]
             "jitter_ms": options.jitter_ms,
             "dup": options.dup,
             "dropouts": list(options.dropouts),
+            "kills": list(options.kills),
         },
         "uploads_accepted_total": sum(u["accepted"] for u in ups),
         "upload_retries_total": sum(u["retries"] for u in ups),

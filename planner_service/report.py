@@ -36,6 +36,12 @@ def engagement_text(s: dict[str, Any]) -> str:
         + (f" (lost: {', '.join(s['lost'])})" if s["lost"] else ""),
         f"engagement time    {s['engagement_time_s']:.1f} s",
         f"strikes            {strikes}",
+        *(
+            ["struck by          " + ", ".join(f"{e} by {u}" for e, u in s["struck_by"].items())]
+            if s.get("struck_by")
+            else []
+        ),
+        *([f"shot down (kill)   {', '.join(s['killed'])}"] if s.get("killed") else []),
         "violations         "
         + ", ".join(f"{k} {v[k]}" for k in ("threat", "separation", "yaw", "boundary")),
         f"min threat dist    {s['min_threat_distance_km']:.3f} km",
@@ -51,6 +57,7 @@ def engagement_text(s: dict[str, Any]) -> str:
             f"faults             loss {f['loss']:g}, delay {f['delay_ms']:g} ms, jitter "
             f"{f['jitter_ms']:g} ms, dup {f['dup']:g}"
             + (f", dropouts {', '.join(f['dropouts'])}" if f["dropouts"] else "")
+            + (f", kills {', '.join(f['kills'])}" if f.get("kills") else "")
         )
         lines.append(
             f"uploads            accepted {s['uploads_accepted_total']}, timeouts "

@@ -11,6 +11,11 @@ the snapshot and warm start it planned from (so that ``recheck`` can pose the sa
 with more budget), and the tracking error, the flown positions against the plan in force at the
 same instants. ``EngagementResult.summary`` says, for every threat or separation episode on the
 flown tracks, whether the plan in force when it began already broke that constraint's tier.
+
+Under ``assignment: auto`` each plan says whom each UAV hunts (``UavPlan.target``), and the
+world's UAV takes it on (``OwnUav.hunt``), so that the referee credits the strike on the enemy it
+hunts now. ``kills`` (``--kill SYSID:T``, ``sim/kill.py``) shoot UAVs down as the SITL does: from
+then on the snapshot has it silent where it fell (``heard`` false), as a daemon would see it.
 """
 
 from __future__ import annotations
@@ -18,7 +23,7 @@ from __future__ import annotations
 import logging
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from itertools import pairwise
 
@@ -29,6 +34,7 @@ from planner_service.planning.equal_step import FloatArray
 from planner_service.planning.problem import N_TIERS, TIER_SEPARATION, TIER_THREAT
 from planner_service.planning.rhc import CyclePlan, RhcPlanner, UavPlan
 from planner_service.planning.snapshot import EnemyState, OwnState, Snapshot
+from sim.kill import Kill, killed
 from sim.referee import Referee, Verdict
 from sim.world import TICK_S, World
 from swarm_common.scenario import Scenario
@@ -48,6 +54,7 @@ class CycleRecord:
     planned: int
     breakdown: PlanBreakdown | None = None  # the chosen plan's terms and margins
     holding: tuple[str, ...] = ()  # UAVs held off a blocked approach this cycle
+    assignment: tuple[tuple[str, str], ...] = ()  # auto: (UAV, enemy) hunted this cycle
     snapshot: Snapshot | None = None  # what it planned from (for ``recheck``)
     warm: dict[tuple[str, bool], FloatArray] | None = None  # the planner's warm start then
 
@@ -144,6 +151,10 @@ class EngagementResult:
             out.append(rec)
         return out
 
+    def struck_by(self) -> dict[str, str]:
+        """Enemy -> the UAV that struck it (the referee's strike events)."""
+        return dict(self.verdict.struck_by)
+
     def summary(self) -> dict[str, object]:
         v = self.verdict
         return {
@@ -152,6 +163,8 @@ class EngagementResult:
             "strike_time_s": v.strike_time_s,
             "violations": v.violations,
             "lost": v.lost,
+            "killed": v.killed,
+            "struck_by": self.struck_by(),
             "min_threat_distance_km": round(v.min_threat_distance_km, 4),
             "min_separation_km": round(v.min_separation_km, 4),
             "max_turn_deg": round(v.max_turn_deg, 3),
@@ -168,7 +181,8 @@ class EngagementResult:
 def snapshot_of(world: World) -> Snapshot:
     """What a perfect sensor would report now: the planner's view of the world."""
     own = tuple(
-        OwnState(u.id, u.x_km, u.y_km, u.heading_rad, u.target, done=u.done) for u in world.own
+        OwnState(u.id, u.x_km, u.y_km, u.heading_rad, u.target, done=u.done, heard=u.alive)
+        for u in world.own
     )
     enemies = tuple(
         EnemyState(e.id, e.x_km, e.y_km, e.vx_kmps, e.vy_kmps, alive=e.alive) for e in world.enemies
@@ -185,11 +199,13 @@ def run_engagement(
     keep_plans: bool = False,
     keep_snapshots: bool = False,
     on_cycle: Callable[[CycleRecord, int, int], None] | None = None,
+    kills: Sequence[Kill] = (),
 ) -> EngagementResult:
     """Fly one engagement to its end (success, lost or timeout) and return the verdict.
 
     ``on_cycle(record, strikes_done, uavs)`` is called after every planning cycle;
-    ``keep_snapshots`` keeps what each cycle planned from, for ``recheck``.
+    ``keep_snapshots`` keeps what each cycle planned from, for ``recheck``; ``kills`` shoot
+    UAVs down (by sysid) at their times.
     """
     params = scenario.planner
     if dt_s is not None:
@@ -204,7 +220,9 @@ def run_engagement(
         seed=seed,
         variant=algorithm,
         turn_rate_dps=scenario.turn_rate_dps,
+        pins={o.id: o.target for o in scenario.own},
     )
+    sysid_of = {o.id: o.sysid for o in scenario.own}
     tracking = TrackingError()
     in_force: dict[str, tuple[UavPlan, tuple[float, float], float]] = {}
     ticks_per_cycle = max(1, round(params.dt_s / TICK_S))
@@ -220,11 +238,13 @@ def run_engagement(
         plan_ms = (time.perf_counter() - started) * 1000.0
         for uav_plan in plan.plans:
             uav = next(u for u in world.own if u.id == uav_plan.id)
+            uav.hunt(uav_plan.target)
             uav.set_mission(list(uav_plan.waypoints))
             referee.judge_mission(uav.id, list(uav_plan.waypoints))
             in_force[uav.id] = (uav_plan, (uav.x_km, uav.y_km), world.t)
         record = CycleRecord(
             t_s=round(world.t, 3),
+            assignment=() if plan.assignment is None else plan.assignment.targets,
             plan_ms=plan_ms,
             cost=plan.result.cost if plan.result else None,
             violation=plan.result.total_violation if plan.result else None,
@@ -240,9 +260,12 @@ def run_engagement(
         if keep_plans:
             plans.append(plan)
         if on_cycle is not None:
-            on_cycle(record, sum(u.done for u in world.own), len(world.own))
+            on_cycle(record, _strikes(world), _strikes_owed(world))
         for _ in range(ticks_per_cycle):
             world.step(TICK_S)
+            for uav in world.own:
+                if uav.alive and killed(kills, sysid_of[uav.id], world.t):
+                    referee.kill(uav.id)
             referee.judge()
             _record(world, tracks)
             for uav in world.own:
@@ -252,6 +275,17 @@ def run_engagement(
             if referee.ended:
                 break
     return EngagementResult(referee.verdict(), cycles, tracks, plans, tracking)
+
+
+def _strikes(world: World) -> int:
+    """Strikes done so far: enemies struck (under fixed, as many as UAVs done)."""
+    return sum(not e.alive for e in world.enemies)
+
+
+def _strikes_owed(world: World) -> int:
+    """Strikes the engagement needs: every enemy under auto, one per UAV under fixed."""
+    auto = world.scenario.planner.assignment == "auto"
+    return len(world.enemies) if auto else len(world.own)
 
 
 def _warn_infeasible(record: CycleRecord) -> None:

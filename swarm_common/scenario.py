@@ -8,7 +8,7 @@ Headings are the paper's: degrees counter-clockwise from +x.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from swarm_common.yamlfields import ConfigError, Fields, load_yaml_mapping
@@ -18,6 +18,12 @@ SEPARATION_MODES = ("time_sync", "same_index")
 THREAT_MODELS = ("static", "constant_velocity")
 TARGET_MODELS = ("current", "intercept")
 PRECISIONS = ("float32", "float64")
+ASSIGNMENTS = ("fixed", "auto")
+DEFAULT_REASSIGN_GAIN_S = 5.0
+"""Seconds of the engagement's bound a new assignment must gain to replace the one flown
+(planning/assignment.py): about the time a 60 deg turn takes at 12 deg/s, so a swap is not
+bought with less than the turn it costs, and well above the cycle-to-cycle noise of intercept
+times flown on a real track (a fraction of a second at Δt = 1 s)."""
 
 
 @dataclass(frozen=True)
@@ -36,7 +42,7 @@ class OwnSpec:
     x_km: float
     y_km: float
     heading_deg: float
-    target: str
+    target: str  # "" when none is given: assigned by the planner (``assignment: auto``)
 
 
 @dataclass(frozen=True)
@@ -100,6 +106,11 @@ class PlannerParams:
     holding_margin_km: float = 2.0  # holding points are kept this far inside the area
     warm_start: bool = True
     precision: str = "float32"  # of the cost's hot path; float64 for reference runs
+    # Who hunts whom (planning/assignment.py): "fixed", each UAV its named target for good (the
+    # paper), or "auto", assigned from the snapshot to minimise the latest intercept, then their
+    # sum; a UAV with a named target keeps it. Read from the file's top level, not planner:.
+    assignment: str = "fixed"
+    reassign_gain_s: float = DEFAULT_REASSIGN_GAIN_S  # auto: hysteresis of a reassignment
 
 
 @dataclass(frozen=True)
@@ -119,6 +130,10 @@ class Scenario:
     planner: PlannerParams = field(default_factory=PlannerParams)
     source: str = ""
 
+    @property
+    def assignment(self) -> str:
+        return self.planner.assignment
+
     def enemy_index(self, enemy_id: str) -> int:
         for i, e in enumerate(self.enemies):
             if e.id == enemy_id:
@@ -127,7 +142,8 @@ class Scenario:
 
     @property
     def target_indices(self) -> tuple[int, ...]:
-        return tuple(self.enemy_index(o.target) for o in self.own)
+        """Under auto, -1 for a UAV without a named target."""
+        return tuple(self.enemy_index(o.target) if o.target else -1 for o in self.own)
 
 
 def default_turn_rate_dps(rules: Rules, speed_mps: float) -> float:
@@ -146,9 +162,11 @@ def load_scenario(path: str | Path) -> Scenario:
     speed = f.number("speed_mps", lo=0.0, lo_open=True, hi=2000.0)
     rules = _read_rules(f.section("rules", required=False))
     origin = read_origin(f.section("origin"))
-    own = tuple(_read_own(s, half) for s in f.sections("own"))
+    assignment, gain = read_assignment(f, "fixed", DEFAULT_REASSIGN_GAIN_S)
+    own = tuple(_read_own(s, half, assignment) for s in f.sections("own"))
     enemies = tuple(_read_enemy(s, half) for s in f.sections("enemies"))
     planner = _read_planner(f.section("planner", required=False))
+    planner = replace(planner, assignment=assignment, reassign_gain_s=gain)
     patrol = f.section("enemy_patrol", required=False)
     enemy_speed = patrol.number("speed_mps", speed, lo=0.0, hi=2000.0)
     course_change = patrol.number("course_change_s", 50.0, lo=0.0, lo_open=True)
@@ -207,7 +225,23 @@ def _read_position(f: Fields, half: float) -> tuple[float, float, float]:
     return x, y, heading
 
 
-def _read_own(f: Fields, half: float) -> OwnSpec:
+def read_assignment(f: Fields, default: str, default_gain_s: float) -> tuple[str, float]:
+    """Top-level ``assignment`` (fixed | auto) and ``reassign_gain_s`` (auto only)."""
+    assignment = f.string("assignment", default, choices=ASSIGNMENTS)
+    if f.has("reassign_gain_s") and assignment != "auto":
+        raise f.error("reassign_gain_s", "applies only under assignment: auto")
+    gain = f.number("reassign_gain_s", default_gain_s, lo=0.0, hi=600.0)
+    return assignment, gain
+
+
+def read_target(f: Fields, assignment: str) -> str:
+    """``own[i].target``: required under fixed; under auto optional (it pins the UAV)."""
+    if assignment == "fixed" and not f.has("target"):
+        raise f.error("target", "is required under assignment: fixed (or set assignment: auto)")
+    return f.string("target") if f.has("target") else ""
+
+
+def _read_own(f: Fields, half: float, assignment: str) -> OwnSpec:
     x, y, h = _read_position(f, half)
     spec = OwnSpec(
         id=f.string("id"),
@@ -215,7 +249,7 @@ def _read_own(f: Fields, half: float) -> OwnSpec:
         x_km=x,
         y_km=y,
         heading_deg=h,
-        target=f.string("target"),
+        target=read_target(f, assignment),
     )
     f.reject_unknown()
     return spec
@@ -308,17 +342,29 @@ def _check_identities(s: Scenario, path: str | Path) -> None:
                 )
             seen[item.id] = key
             sysids[item.sysid] = item.id
-    check_assignment(path, [o.target for o in s.own], {e.id for e in s.enemies})
+    check_assignment(
+        path, [o.target for o in s.own], {e.id for e in s.enemies}, s.planner.assignment
+    )
 
 
-def check_assignment(path: str | Path, targets: list[str], enemy_ids: set[str]) -> None:
-    """Every own UAV's target (``own[i].target``) is a known enemy, and no enemy twice."""
+def check_assignment(
+    path: str | Path, targets: list[str], enemy_ids: set[str], assignment: str = "fixed"
+) -> None:
+    """Every named target (``own[i].target``) is a known enemy; under fixed, no enemy twice
+    (one hunter each, as the paper pairs them). Under auto a UAV without a target ("") is
+    assigned by the planner, and two UAVs may be pinned to one enemy."""
     assigned: set[str] = set()
     for i, target in enumerate(targets):
+        if not target and assignment == "auto":
+            continue
         if target not in enemy_ids:
             raise ConfigError(path, f"own[{i}].target", f"no enemy has id {target!r}")
-        if target in assigned:
-            raise ConfigError(path, f"own[{i}].target", f"{target!r} is assigned twice")
+        if target in assigned and assignment == "fixed":
+            raise ConfigError(
+                path,
+                f"own[{i}].target",
+                f"{target!r} is assigned twice (allowed only under assignment: auto)",
+            )
         assigned.add(target)
 
 

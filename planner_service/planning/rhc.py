@@ -20,6 +20,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from planner_service.planning.assignment import Assigner, Assignment
 from planner_service.planning.cost import (
     PlanBreakdown,
     breakdown,
@@ -61,6 +62,7 @@ class UavPlan:
     waypoints: tuple[tuple[float, float], ...]  # P_1..P_mv, T in km
     flight: FlownPath | None = None  # how the vehicle is modelled to fly it
     holding: bool = False  # held off its target this cycle (its approach is blocked)
+    target: str = ""  # the enemy it hunts (under auto: as assigned this cycle)
 
 
 @dataclass(frozen=True)
@@ -69,6 +71,7 @@ class CyclePlan:
     plans: tuple[UavPlan, ...]
     result: OptimResult | None  # None when nothing was left to plan
     breakdown: PlanBreakdown | None
+    assignment: Assignment | None = None  # under auto: who hunts whom this cycle, and why
 
     @property
     def feasible(self) -> bool:
@@ -327,7 +330,9 @@ class RhcPlanner:
         seed: int,
         variant: str | None = None,
         turn_rate_dps: float | None = None,
+        pins: dict[str, str] | None = None,
     ) -> None:
+        """``pins``: the targets named in the file (UAV -> enemy), kept under auto."""
         self.rules = rules
         self.params = params
         self.speed_kmps = speed_mps / 1000.0
@@ -341,6 +346,18 @@ class RhcPlanner:
         self.rng = np.random.default_rng(seed)
         # (id, holding) -> the path last planned for it: the next cycle's warm start.
         self.warm_start: dict[tuple[str, bool], FloatArray] = {}
+        self.assigner = (
+            Assigner(pins or {}, params.reassign_gain_s, self.speed_kmps, rules.strike_range_km,
+                     area_half_width_km, self.turn_rate_dps)
+            if params.assignment == "auto"
+            else None
+        )  # fmt: skip
+
+    def assign(self, snapshot: Snapshot) -> tuple[Snapshot, Assignment | None]:
+        """Under auto, the snapshot with this cycle's assignment (``assignment.py``)."""
+        if self.assigner is None:
+            return snapshot, None
+        return self.assigner.assign(snapshot)
 
     def planned_uavs(self, snapshot: Snapshot) -> list[OwnState]:
         return [u for u in snapshot.own if u.commanded and self._needs_plan(u, snapshot)]
@@ -352,6 +369,10 @@ class RhcPlanner:
         return all(is_done(u, snapshot, self.rules) for u in snapshot.own)
 
     def step(self, snapshot: Snapshot) -> CyclePlan:
+        snapshot, assignment = self.assign(snapshot)
+        return replace(self._step(snapshot), assignment=assignment)
+
+    def _step(self, snapshot: Snapshot) -> CyclePlan:
         planned = self.planned_uavs(snapshot)
         if not planned:
             return CyclePlan(snapshot.t_s, (), None, None)
@@ -454,7 +475,7 @@ class RhcPlanner:
             used = int(problem.frame.waypoints_used[v])
             keep = [*range(1, used + 1), px.shape[-1] - 1]
             waypoints = tuple((float(px[v, i]), float(py[v, i])) for i in keep)
-            plans.append(UavPlan(uav.id, waypoints, flights[v], uav.id in holding))
+            plans.append(UavPlan(uav.id, waypoints, flights[v], uav.id in holding, uav.target))
             self.warm_start[(uav.id, uav.id in holding)] = np.column_stack([px[v], py[v]])
         return CyclePlan(snapshot.t_s, tuple(plans), result, breakdown(problem, offsets))
 
