@@ -21,9 +21,11 @@ from swarm_common.scenario import (
     check_assignment,
     default_turn_rate_dps,
     load_scenario,
+    read_assignment,
     read_origin,
     read_planner_params,
     read_rules,
+    read_target,
 )
 from swarm_common.signing import KeyFileError, Signing, load_key
 from swarm_common.yamlfields import ConfigError, Fields, load_yaml_mapping
@@ -66,7 +68,7 @@ class Identity:
 class OwnUavConfig:
     id: str
     sysid: int
-    target: str
+    target: str  # "" under assignment: auto when none is named (the planner assigns one)
     compid: int = 1  # MAV_COMP_ID_AUTOPILOT1
 
 
@@ -116,6 +118,8 @@ class PlannerConfig:
     # and an RHC plan several Δt old is worth little anyway.
     cycle_timeout_s: float | None = None
     turn_rate_dps: float = 12.0  # the vehicles' turn-rate limit (planning/flight.py)
+    # (UAV, enemy) named in own[i].target: under auto the UAVs that keep their target.
+    pins: tuple[tuple[str, str], ...] = ()
 
     def cycle_timeout_wall_s(self, dt_s: float, time_scale: float) -> float:
         """The wall-clock wait for a cycle's plan before the planning process is replaced."""
@@ -167,9 +171,17 @@ def load_config(path: str | Path) -> Config:
     identity = _read_identity(f.section("identity", required=False))
     links = tuple(_read_link(s) for s in f.sections("links"))
     origin = read_origin(f.section("origin"))
-    own = tuple(_read_own(s) for s in f.sections("own"))
-    enemies = tuple(_read_enemy(s) for s in f.sections("enemies"))
     planner = _read_planner(f.section("planner"), Path(path))
+    # Top-level as in a scenario file; absent, the scenario's (planner.scenario), else fixed.
+    params = planner.params
+    assignment, gain = read_assignment(f, params.assignment, params.reassign_gain_s)
+    own = tuple(_read_own(s, assignment) for s in f.sections("own"))
+    enemies = tuple(_read_enemy(s) for s in f.sections("enemies"))
+    planner = replace(
+        planner,
+        params=replace(params, assignment=assignment, reassign_gain_s=gain),
+        pins=tuple((u.id, u.target) for u in own if u.target),
+    )
     tracks = _read_tracks(f.section("tracks", required=False))
     config = Config(
         path=str(path),
@@ -242,11 +254,11 @@ def _read_link(f: Fields) -> LinkConfig:
     return link
 
 
-def _read_own(f: Fields) -> OwnUavConfig:
+def _read_own(f: Fields, assignment: str) -> OwnUavConfig:
     uav = OwnUavConfig(
         id=f.string("id"),
         sysid=f.integer("sysid", lo=1, hi=255),
-        target=f.string("target"),
+        target=read_target(f, assignment),
         compid=f.integer("compid", 1, lo=1, hi=255),
     )
     f.reject_unknown()
@@ -390,7 +402,9 @@ def _check_identities(c: Config, path: str | Path) -> None:
             if e.icao in icaos:
                 raise ConfigError(path, f"enemies[{i}].icao", f"duplicate ICAO address {e.icao:#x}")
             icaos.add(e.icao)
-    check_assignment(path, [u.target for u in c.own], {e.id for e in c.enemies})
+    check_assignment(
+        path, [u.target for u in c.own], {e.id for e in c.enemies}, c.planner.params.assignment
+    )
     seen: set[Endpoint] = set()
     for i, link in enumerate(c.links):
         if link.endpoint in seen:

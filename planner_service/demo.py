@@ -124,6 +124,7 @@ def config_for(
             scenario.area_half_width_km,
             scenario.altitude_m,
             seed=seed,
+            pins=tuple((o.id, o.target) for o in scenario.own if o.target),
         ),
         dt_s=params.dt_s,
         # Aircraft of the scenario fly at speed_mps: a report twice as fast is a wild value.

@@ -52,6 +52,7 @@ class VehicleMission:
     uploaded_at: str | None = None  # ISO 8601 UTC
     ack: str | None = None
     current_set: bool | None = None
+    target: str | None = None  # the enemy it hunts now (the service's answer only)
 
 
 def from_service(data: list[dict[str, Any]]) -> list[VehicleMission]:
@@ -59,14 +60,15 @@ def from_service(data: list[dict[str, Any]]) -> list[VehicleMission]:
     out = []
     for v in data:
         m = v["mission"]
+        target = v.get("target")
         if m is None:
-            out.append(VehicleMission(v["id"], v["sysid"], "service", ()))
+            out.append(VehicleMission(v["id"], v["sysid"], "service", (), target=target))
             continue
         items = tuple(ItemView.of(MissionItemInt(**it)) for it in m["items"])
         out.append(
             VehicleMission(
                 v["id"], v["sysid"], "service", items, m["cycle"],
-                _iso(m["uploaded_at_unix"]), m["ack"], m["current_set"],
+                _iso(m["uploaded_at_unix"]), m["ack"], m["current_set"], target,
             )
         )  # fmt: skip
     return out
@@ -89,6 +91,8 @@ def as_table(missions: Sequence[VehicleMission]) -> str:
     for m in missions:
         name = m.id or "-"
         head = f"{name} (sysid {m.sysid}), {len(m.items)} items"
+        if m.target is not None:
+            head += f", hunting {m.target}"
         if m.source == "service":
             if m.uploaded_at is None:
                 head += ", nothing uploaded yet"

@@ -62,15 +62,17 @@ class PlannerSpec:
     area_half_width_km: float
     seed: int
     turn_rate_dps: float | None = None  # the vehicles'; None: the rules' default
+    pins: tuple[tuple[str, str], ...] = ()  # under auto: (UAV, enemy) named in the file
 
     @classmethod
     def of(cls, p: PlannerConfig) -> PlannerSpec:
-        return cls(p.rules, p.params, p.speed_mps, p.area_half_width_km, p.seed, p.turn_rate_dps)
+        return cls(p.rules, p.params, p.speed_mps, p.area_half_width_km, p.seed, p.turn_rate_dps,
+                   p.pins)  # fmt: skip
 
     def build(self) -> RhcPlanner:
         return RhcPlanner(
             self.rules, self.params, self.speed_mps, self.area_half_width_km, seed=self.seed,
-            turn_rate_dps=self.turn_rate_dps,
+            turn_rate_dps=self.turn_rate_dps, pins=dict(self.pins),
         )  # fmt: skip
 
 

@@ -158,6 +158,12 @@ class Service:
         self._operator_held: set[str] = set()
         self.infeasible_cycles = 0  # cycles whose best plan broke a constraint (still flown)
         self.strikes_seen: dict[str, float] = {}  # UAV -> t_s its strike was seen (evidence)
+        # Who hunts whom now: the file's targets, then (auto) each plan's assignment; and every
+        # strike seen, enemy -> the UAV that struck it. Under auto a UAV is never done: after its
+        # strike it takes the next target, so strikes are kept per enemy (``struck``).
+        self.auto = p.params.assignment == "auto"
+        self.hunting: dict[str, str] = {u.id: u.target for u in c.own}
+        self.struck_by: dict[str, str] = {}
         self.notifier = Notifier()
         # The longest gap between completed cycles around one planner fault: the last good cycle
         # began at most Δt before the faulty one, whose plan is cut off at the deadline T; the
@@ -300,7 +306,7 @@ class Service:
             if first_heard is None and self.tracks.own:
                 first_heard = now
             if first_heard is not None and now - first_heard >= wait_s:
-                _, report = self.tracks.snapshot(now, 0.0, self.done)
+                _, report = self._snapshot(now, 0.0)
                 log.warning("planning without first reports from %s (waited %.0f s)",
                             ", ".join(report.never_heard), now - first_heard)  # fmt: skip
                 return
@@ -308,7 +314,7 @@ class Service:
                 await asyncio.wait_for(stop.wait(), 0.1)
             if time.monotonic() - last_log >= WAIT_LOG_EVERY_S:
                 last_log = time.monotonic()
-                _, report = self.tracks.snapshot(last_log, 0.0, self.done)
+                _, report = self._snapshot(last_log, 0.0)
                 log.info("waiting for first reports from %s", ", ".join(report.never_heard))
 
     async def _watchdog(self) -> None:
@@ -368,21 +374,49 @@ class Service:
         if self.recorder is not None:
             self.recorder.mark_snapshot(now)
         t_s = (now - (self._t0 or now)) * self.config.time_scale
-        snap, report = self.tracks.snapshot(now, t_s, self.done)
-        newly = {u.id for u in snap.own if u.id not in self.done}
-        newly = {uid for uid in newly if is_done(_own(snap, uid), snap, self.config.planner.rules)}
+        snap, report = self._snapshot(now, t_s)
+        newly = self._strikes(snap)
         if newly:
-            for uid in sorted(newly):
-                log.info("%s: strike seen (target within strike range) at t=%.1f s", uid, t_s)
-            self.done |= newly
-            self.strikes_seen.update(dict.fromkeys(newly, round(t_s, 2)))
-            snap, report = self.tracks.snapshot(now, t_s, self.done)
+            for uid, enemy in sorted(newly.items()):
+                log.info("%s: strike seen on %s (within strike range) at t=%.1f s", uid, enemy, t_s)
+                self.struck_by[enemy] = uid
+                self.strikes_seen.setdefault(uid, round(t_s, 2))
+            if not self.auto:
+                self.done |= set(newly)
+            snap, report = self._snapshot(now, t_s)
         self._note_operator(dict(report.operator), t_s)
         if report.never_heard != self._report.never_heard:
             log.warning("never heard: %s (planned without them; a UAV hunting one is held)",
                         ", ".join(report.never_heard) or "none now")  # fmt: skip
         self._report = report
         return self._with_predictions(snap, now) if report.silent_own else snap
+
+    def _snapshot(self, now: float, t_s: float) -> tuple[Snapshot, SnapshotReport]:
+        return self.tracks.snapshot(now, t_s, self.done, self.hunting, set(self.struck_by))
+
+    def _strikes(self, snap: Snapshot) -> dict[str, str]:
+        """UAV -> the live enemy it hunts that it has within strike range on fresh tracks of
+        both (rhc.is_done), one UAV per enemy (two spares on one: the first)."""
+        out: dict[str, str] = {}
+        for u in snap.own:
+            target = snap.enemy(u.target)
+            if u.id in self.done or target is None or not target.alive:
+                continue
+            if target.id not in out.values() and is_done(u, snap, self.config.planner.rules):
+                out[u.id] = target.id
+        return out
+
+    def _note_assignment(self, plan: CyclePlan) -> None:
+        """Under auto, whom each UAV hunts from now on (the plan's assignment), logged when it
+        changes. Only commanded UAVs are ever reassigned (planning/assignment.py)."""
+        if plan.assignment is None:
+            return
+        new = dict(plan.assignment.targets)
+        changed = {u: t for u, t in new.items() if self.hunting.get(u) != t}
+        if changed:
+            log.info("assignment (%s): %s", plan.assignment.reason,
+                     ", ".join(f"{u} -> {t}" for u, t in sorted(changed.items())))  # fmt: skip
+        self.hunting.update(new)
 
     def _note_operator(self, held: dict[str, str], t_s: float) -> None:
         """Log who the operator took and gave back; a vehicle given back gets a fresh mission."""
@@ -419,6 +453,7 @@ class Service:
             return
         plan_ms = (time.perf_counter() - t_plan) * 1000.0
         self.last_plan = plan
+        self._note_assignment(plan)
         if not plan.feasible:
             self._note_infeasible(k, plan)
         jobs, unchanged = self._submit(k, plan, started_unix)
@@ -544,6 +579,7 @@ class Service:
             "tracks_rejected": dict(self.tracks.rejected),
             "done": sorted(self.done),
             "strikes_seen": dict(self.strikes_seen),
+            "assignment": self.assignment_status(),
             "vehicles": {
                 u.id: {
                     "mode": None
@@ -574,12 +610,30 @@ class Service:
             "records": None if self.recorder is None else asdict(self.recorder.stats),
         }
 
+    def assignment_status(self) -> dict[str, Any]:
+        """Who hunts whom now, who struck whom, and why the last plan's assignment is the one."""
+        last = None if self.last_plan is None else self.last_plan.assignment
+        return {
+            "mode": self.config.planner.params.assignment,
+            "targets": {u: t or None for u, t in self.hunting.items()},
+            "pinned": [u for u, _ in self.config.planner.pins],
+            "struck_by": dict(self.struck_by),
+            "reason": None if last is None else last.reason,
+            "bound_s": None if last is None or last.bound_s is None else round(last.bound_s, 2),
+            "reassign_gain_s": self.config.planner.params.reassign_gain_s,
+        }
+
     def missions(self) -> list[dict[str, Any]]:
         out = []
         for u in self.config.own:
             held = self.uploaders[u.id].held
             out.append(
-                {"id": u.id, "sysid": u.sysid, "mission": None if held is None else asdict(held)}
+                {
+                    "id": u.id,
+                    "sysid": u.sysid,
+                    "target": self.hunting.get(u.id) or None,  # whom it hunts now
+                    "mission": None if held is None else asdict(held),
+                }
             )
         return out
 

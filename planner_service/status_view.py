@@ -44,6 +44,7 @@ def status_text(s: dict[str, Any]) -> str:
         rejected = ", ".join(f"{k} {v}" for k, v in s["tracks_rejected"].items())
         lines.append(f"rejected reports: {rejected}")
     lines.append(f"done: {', '.join(s['done']) or '-'}")
+    lines += _assignment_lines(s.get("assignment"))
     for uid, v in s.get("vehicles", {}).items():
         if v["operator"] is not None:
             lines.append(f"  {uid:<8} operator: {v['operator']} (not commanded, planned around)")
@@ -70,6 +71,22 @@ def status_text(s: dict[str, Any]) -> str:
             f"withheld {u.get('withheld', 0)}, retries {u['retries']}{error}"
         )
     return "\n".join(lines)
+
+
+def _assignment_lines(a: dict[str, Any] | None) -> list[str]:
+    """Who hunts whom (``assignment: auto`` reassigns; pinned UAVs keep their named target)."""
+    if a is None:
+        return []
+    bound = "" if a.get("bound_s") is None else f", bound {a['bound_s']:.1f} s"
+    reason = "" if a.get("reason") is None else f", last solve: {a['reason']}"
+    lines = [f"assignment: {a['mode']}{bound}{reason}"]
+    pinned = set(a.get("pinned", []))
+    for uid, target in a["targets"].items():
+        pin = " (pinned)" if uid in pinned and a["mode"] == "auto" else ""
+        lines.append(f"  {uid:<8} -> {target or '-'}{pin}")
+    if a.get("struck_by"):
+        lines.append("  struck: " + ", ".join(f"{e} by {u}" for e, u in a["struck_by"].items()))
+    return lines
 
 
 def _planner_lines(s: dict[str, Any]) -> list[str]:

@@ -117,9 +117,9 @@ class OwnUav(Aircraft):
         self.current = min(max(current, 0), len(self.mission))
 
     def hunt(self, target: str) -> None:
-        """Hunt ``target`` from now on (the planner's assignment, under auto). A UAV given a new
-        target is hunting again: its strike on the old one is behind it."""
-        if target and target != self.target:
+        """Hunt ``target`` from now on (the planner's assignment, under auto; "": it holds). A
+        UAV given a new target is hunting again: its strike on the old one is behind it."""
+        if target != self.target:
             self.target = target
             self.done = False
 

@@ -36,6 +36,7 @@ from __future__ import annotations
 import logging
 import math
 from collections import Counter
+from collections.abc import Collection
 from dataclasses import dataclass, field
 
 from planner_service.config import Config
@@ -309,8 +310,18 @@ class TrackStore:
             return UNKNOWN_MODE  # no HEARTBEAT yet: not known to be in its mission mode
         return None if held.mode.mission else held.mode.name
 
-    def snapshot(self, now: float, t_s: float, done: set[str]) -> tuple[Snapshot, SnapshotReport]:
-        """All tracks at one instant ``now``; ``done`` UAVs are marked done, their targets dead."""
+    def snapshot(
+        self,
+        now: float,
+        t_s: float,
+        done: set[str],
+        targets: dict[str, str] | None = None,
+        struck: Collection[str] = (),
+    ) -> tuple[Snapshot, SnapshotReport]:
+        """All tracks at one instant ``now``; ``done`` UAVs are marked done, their targets dead.
+        ``targets`` (auto): whom each UAV hunts now, over the file's; ``struck``: enemies struck
+        on evidence (auto: by whoever hunted them), dead too."""
+        hunted = {**self._targets, **(targets or {})}
         limits = self.config.tracks
         scale = self.config.time_scale
         own: list[OwnState] = []
@@ -332,9 +343,9 @@ class TrackStore:
             if mode is not None:
                 operator.append((u.id, mode))
             loiter = self._loiter(tr, x, y) if mode in LOITER_MODES else None
-            own.append(OwnState(u.id, x, y, tr.heading_rad, u.target, u.id in done, heard,
+            own.append(OwnState(u.id, x, y, tr.heading_rad, hunted[u.id], u.id in done, heard,
                                 operator_mode=mode, loiter=loiter))  # fmt: skip
-        struck = {self._targets[u] for u in done}
+        struck = {hunted[u] for u in done} | set(struck)
         enemies: list[EnemyState] = []
         coasting: list[str] = []
         lost: list[str] = []

@@ -1,0 +1,45 @@
+"""Issue 12's checks, offline: auto assignment after a loss, and with unequal numbers."""
+
+from __future__ import annotations
+
+from planner_service.cli import main
+from planner_service.simulate import run_engagement
+from sim.kill import Kill
+from swarm_common.scenario import load_scenario
+
+from ..conftest import ROOT
+
+AUTO = ROOT / "config" / "scenario-paper-auto.yaml"
+NONE = {"threat": 0, "separation": 0, "yaw": 0, "boundary": 0}
+
+
+def test_paper_auto_one_uav_shot_down_at_20_s_the_others_strike_every_enemy():
+    s = run_engagement(load_scenario(AUTO), seed=1, kills=[Kill(2, 20.0)]).summary()
+    assert s["outcome"] == "success"
+    assert s["killed"] == ["UAV1"] and s["lost"] == []  # no further loss
+    assert s["violations"] == NONE
+    struck_by = s["struck_by"]
+    assert sorted(struck_by) == ["ENEMY0", "ENEMY1", "ENEMY2", "ENEMY3"]
+    assert "UAV1" not in struck_by.values()  # struck by the others
+
+
+def test_simulate_cli_takes_kill(tmp_path, capsys):
+    code = main(["simulate", "--scenario", str(AUTO), "--kill", "2:20", "--quiet"])
+    out = capsys.readouterr().out
+    assert code == 0 and "shot down (kill)   UAV1" in out and "struck by" in out
+    assert main(["simulate", "--scenario", str(AUTO), "--kill", "9:20", "--quiet"]) == 2
+    assert "no own UAV has sysid 9" in capsys.readouterr().err
+
+
+def test_four_uavs_strike_all_six_enemies():
+    scenario = load_scenario(ROOT / "config" / "scenario-4v6-auto.yaml")
+    s = run_engagement(scenario, seed=1).summary()
+    assert s["outcome"] == "success" and s["lost"] == []
+    assert sorted(s["struck_by"]) == [f"ENEMY{i}" for i in range(6)]
+
+
+def test_six_uavs_strike_all_three_enemies():
+    scenario = load_scenario(ROOT / "config" / "scenario-6v3-auto.yaml")
+    s = run_engagement(scenario, seed=1).summary()
+    assert s["outcome"] == "success" and s["lost"] == []
+    assert sorted(s["struck_by"]) == ["ENEMY0", "ENEMY1", "ENEMY2"]
