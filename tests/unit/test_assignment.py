@@ -158,3 +158,15 @@ def test_pinned_uavs_keep_their_target_until_it_is_struck():
     struck = Snapshot(1.0, out.own, (EnemyState("E0", 4, 0), EnemyState("E1", 30, 0, alive=False)))
     out, _ = a.assign(struck)
     assert [u.target for u in out.own] == ["E0", "E0"]  # the pin fulfilled, A joins the pool
+
+
+def test_a_large_gain_reassigns_without_an_event():
+    """Same pool, same enemies, but the flown assignment crosses the area (A at -8 on E1 at
+    +4, B at +8 on E0 at -4): the swap gains far more than 5 s."""
+    a = assigner()
+    enemies = (EnemyState("E0", -4, 5), EnemyState("E1", 4, 5))
+    a.assign(Snapshot(0.0, (own("A", -8, 0), own("B", 8, 0)), enemies))
+    crossed = Snapshot(1.0, (own("A", -8, 0, "E1"), own("B", 8, 0, "E0")), enemies)
+    out, assignment = a.assign(crossed)
+    assert [u.target for u in out.own] == ["E0", "E1"] and assignment.reason == "gain"
+    assert assignment.bound_s is not None and assignment.bound_s < 30.0
