@@ -119,7 +119,9 @@ class Referee:
             if target is None:
                 continue
             in_range = uav.distance_to(target) <= self.rules.strike_range_km
-            if not uav.done and target.alive and in_range:
+            # Under auto a UAV strikes again after its first (it takes the next target); the
+            # SITL is never told its new one, so its done flag must not stop it.
+            if (self.auto or not uav.done) and target.alive and in_range:
                 uav.done = True
                 target.alive = False
                 # Under auto a UAV may strike again: its first strike time is kept.

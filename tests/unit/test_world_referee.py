@@ -101,3 +101,22 @@ def test_a_kill_is_a_loss_the_engagement_goes_on_after(paper):
     assert (w.own[1].x_km, w.own[1].y_km) == (x, y)  # a wreck does not fly
     assert ref.outcome == "running" and ref.verdict().killed == ["UAV1"]
     assert ref.verdict().lost == []
+
+
+def test_under_auto_a_uav_without_a_named_target_strikes_again(tmp_path):
+    """The SITL under auto: the sim is never told the daemon's assignment, so a UAV with no
+    named target strikes the nearest live enemy within range, and again after its first."""
+    from swarm_common.scenario import load_scenario
+
+    from ..conftest import ROOT
+
+    w = World(load_scenario(ROOT / "config" / "scenario-paper-auto.yaml"), 1)
+    ref = Referee(w)
+    uav = w.own[0]
+    for enemy in w.enemies[:2]:
+        uav.x_km, uav.y_km = enemy.x_km - 2.9, enemy.y_km
+        uav.heading_rad = enemy.heading_rad
+        strikes = [e for e in fly(w, ref, 0.1) if e.kind == "strike"]
+        assert [(e.id, e.detail["target"]) for e in strikes] == [("UAV0", enemy.id)]
+    assert ref.verdict().struck_by == {"ENEMY0": "UAV0", "ENEMY1": "UAV0"}
+    assert ref.outcome == "running"  # two enemies left
