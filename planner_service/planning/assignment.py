@@ -58,7 +58,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
-from scipy.optimize import linear_sum_assignment
 
 from planner_service.planning.equal_step import FloatArray
 from planner_service.planning.intercept import first_reach, predicted_position
@@ -105,6 +104,11 @@ def bottleneck_pairs(times: FloatArray) -> list[Pair]:
 
 def _within(times: FloatArray, theta: float) -> list[Pair] | None:
     """The min-sum full matching using only entries <= θ, or None when there is none."""
+    # Imported here, not at the top: rhc.py imports this module, and scipy brings its own
+    # OpenBLAS (a thread pool per process, seconds of import under load) into every planning
+    # process and the daemon, which under fixed never match anything.
+    from scipy.optimize import linear_sum_assignment
+
     k = min(times.shape)
     big = 1.0 + k * float(times.max())
     masked = np.where(times <= theta, times, big)
