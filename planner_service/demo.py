@@ -65,6 +65,7 @@ class DemoOptions:
     jitter_ms: float = 0.0
     dup: float = 0.0
     dropouts: tuple[str, ...] = ()  # uav-sim --dropout SYSID:START_S:DURATION_S
+    kills: tuple[str, ...] = ()  # uav-sim --kill SYSID:T
     signing: bool = False  # a fresh key (mode 0600) for both sides, signing required
     records: Path | None = None  # keep the flight records (tlog, planner log) in this dir
     web_port: int | None = None  # serve the live map on 127.0.0.1:PORT (0: a free one)
@@ -78,6 +79,8 @@ class DemoOptions:
         args += ["--jitter-ms", str(self.jitter_ms), "--dup", str(self.dup)]
         for d in self.dropouts:
             args += ["--dropout", d]
+        for k in self.kills:
+            args += ["--kill", k]
         return args
 
 
@@ -124,6 +127,7 @@ def config_for(
             scenario.area_half_width_km,
             scenario.altitude_m,
             seed=seed,
+            pins=tuple((o.id, o.target) for o in scenario.own if o.target),
         ),
         dt_s=params.dt_s,
         # Aircraft of the scenario fly at speed_mps: a report twice as fast is a wild value.
@@ -358,6 +362,7 @@ def _reliability(options: DemoOptions, status: dict[str, Any]) -> dict[str, Any]
             "jitter_ms": options.jitter_ms,
             "dup": options.dup,
             "dropouts": list(options.dropouts),
+            "kills": list(options.kills),
         },
         "uploads_accepted_total": sum(u["accepted"] for u in ups),
         "upload_retries_total": sum(u["retries"] for u in ups),
