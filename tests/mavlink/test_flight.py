@@ -182,7 +182,7 @@ async def test_truth_log_format(paper: Scenario, tmp_path: Path) -> None:
         "type": "scenario", "threat_radius_km": 3.0, "enemy_missile_range_km": 2.0,
         "strike_range_km": 3.0, "min_separation_km": 1.0, "area_half_width_km": 10.0,
         "max_yaw_deg": 30.0, "min_segment_km": 0.5, "speed_mps": 200.0, "max_time_s": 300.0,
-        "tick_s": 0.1,
+        "tick_s": 0.1, "assignment": "fixed",
         "own": [{"id": f"UAV{i}", "sysid": i + 1, "target": f"ENEMY{i}"} for i in range(4)],
         "enemies": [{"id": f"ENEMY{i}", "sysid": 101 + i} for i in range(4)],
     }  # fmt: skip
