@@ -131,7 +131,10 @@ async def test_a_silent_enemy_is_coasted_not_struck(
         if gap[0] <= truth <= gap[1]:  # struck in the silence: seen once the enemy is heard
             assert strike_seen[0] >= gap[1], (strike_seen, gap)
     if truth > gap[0] + 2.0:  # silent beyond enemy_fresh_s before the strike
-        assert coasted and min(coasted) < gap[0] + 3.0, (coasted, gap)
+        # Coasting from enemy_fresh_s (1.5 s) after the last report; the next cycle's snapshot
+        # sees it within Δt (1 s), and on_cycle runs at that cycle's end, up to Δt later, with
+        # the proxy's sim time up to one report period (0.2 s) behind: 3.7 s at most.
+        assert coasted and min(coasted) <= gap[0] + 1.5 + 2 * 1.0 + 0.2, (coasted, gap)
 
 
 async def test_operator_loiter_is_respected_and_released(short_dir: Path) -> None:
