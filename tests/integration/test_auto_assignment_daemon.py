@@ -3,63 +3,19 @@ whom, and a UAV shot down (``--kill``) leaves the assignment."""
 
 from __future__ import annotations
 
-import asyncio
-import time
-from collections.abc import AsyncIterator, Callable
-from contextlib import asynccontextmanager
 from pathlib import Path
 
-from planner_service.demo import config_for, free_udp_port
 from planner_service.mission_view import as_table, from_service
-from planner_service.service import CycleMetrics, Service
 from planner_service.status_view import status_text
 from sim.kill import Kill
-from sim.link import OutAddress
-from sim.profiles import PROFILES
-from sim.runner import Sim, SimConfig
-from swarm_common.scenario import load_scenario
+from tests.integration.inprocess import sim_and_service, wait_for
 
 ROOT = Path(__file__).resolve().parents[2]
 AUTO = ROOT / "config" / "scenario-paper-auto.yaml"
-SPEED = 4.0
-
-
-@asynccontextmanager
-async def sim_and_service(
-    work: Path, kills: tuple[Kill, ...]
-) -> AsyncIterator[tuple[Sim, Service, list[CycleMetrics]]]:
-    scenario = load_scenario(AUTO)
-    port = free_udp_port()
-    config = config_for(scenario, port, work / "c.sock", speed=SPEED, profile="px4", seed=1)
-    cycles: list[CycleMetrics] = []
-    service = Service(config, on_cycle=cycles.append, control=False)
-    sim = Sim(
-        SimConfig(scenario, (OutAddress("127.0.0.1", port),), PROFILES["px4"], speed=SPEED,
-                  seed=1, kills=kills)
-    )  # fmt: skip
-    stop = asyncio.Event()
-    tasks: list[asyncio.Task[None]] = []
-    await service.start()
-    try:
-        await sim.start()
-        tasks = [asyncio.create_task(service.run(stop)), asyncio.create_task(sim.run(stop))]
-        yield sim, service, cycles
-    finally:
-        stop.set()
-        await asyncio.gather(*tasks, return_exceptions=True)
-        sim.close()
-        await service.stop()
-
-
-async def wait_for(cond: Callable[[], bool], timeout: float) -> None:
-    deadline = time.monotonic() + timeout
-    while not cond():
-        assert time.monotonic() < deadline, "condition not met in time"
-        await asyncio.sleep(0.05)
 
 
 async def test_status_shows_the_assignment_and_a_killed_uav_leaves_it(short_dir: Path) -> None:
-    async with sim_and_service(short_dir, (Kill(2, 8.0),)) as (sim, service, cycles):
+    async with sim_and_service(short_dir, AUTO, kills=(Kill(2, 8.0),)) as (sim, service, cycles):
         await wait_for(lambda: service.last_plan is not None, 30.0)
         a = service.status()["assignment"]
         assert a["mode"] == "auto" and a["reason"] == "event"

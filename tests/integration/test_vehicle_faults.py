@@ -9,62 +9,17 @@
 from __future__ import annotations
 
 import asyncio
-import time
-from collections.abc import AsyncIterator, Callable
-from contextlib import asynccontextmanager
 from pathlib import Path
 
-from planner_service.demo import config_for, free_udp_port
-from planner_service.service import CycleMetrics, Service
 from sim.dropout import Dropout
-from sim.link import OutAddress
-from sim.profiles import PROFILES
-from sim.runner import Sim, SimConfig
-from swarm_common.scenario import load_scenario
+from tests.integration.inprocess import sim_and_service, wait_for
 
 ROOT = Path(__file__).resolve().parents[2]
 PAPER = ROOT / "config" / "scenario-paper.yaml"
-SPEED = 4.0
-
-
-@asynccontextmanager
-async def sim_and_service(
-    work: Path, dropouts: tuple[Dropout, ...] = ()
-) -> AsyncIterator[tuple[Sim, Service, list[CycleMetrics]]]:
-    scenario = load_scenario(PAPER)
-    port = free_udp_port()
-    config = config_for(scenario, port, work / "c.sock", speed=SPEED, profile="px4", seed=1)
-    cycles: list[CycleMetrics] = []
-    service = Service(config, on_cycle=cycles.append, control=False)
-    sim = Sim(
-        SimConfig(
-            scenario, (OutAddress("127.0.0.1", port),), PROFILES["px4"], speed=SPEED,
-            seed=1, dropouts=dropouts,
-        )
-    )  # fmt: skip
-    stop = asyncio.Event()
-    tasks: list[asyncio.Task[None]] = []
-    await service.start()
-    try:
-        await sim.start()
-        tasks = [asyncio.create_task(service.run(stop)), asyncio.create_task(sim.run(stop))]
-        yield sim, service, cycles
-    finally:
-        stop.set()
-        await asyncio.gather(*tasks, return_exceptions=True)
-        sim.close()
-        await service.stop()
-
-
-async def wait_for(cond: Callable[[], bool], timeout: float) -> None:
-    deadline = time.monotonic() + timeout
-    while not cond():
-        assert time.monotonic() < deadline, "condition not met in time"
-        await asyncio.sleep(0.05)
 
 
 async def test_rebooted_vehicle_gets_its_mission_again(short_dir: Path) -> None:
-    async with sim_and_service(short_dir) as (sim, service, _):
+    async with sim_and_service(short_dir, PAPER) as (sim, service, _):
         up = service.uploaders["UAV0"]
         server = sim.vehicles[0].missions
         await wait_for(lambda: up.held is not None and server.total > 0, 20.0)
@@ -78,7 +33,7 @@ async def test_rebooted_vehicle_gets_its_mission_again(short_dir: Path) -> None:
 async def test_dropout_keeps_others_clear_and_takes_it_back(short_dir: Path) -> None:
     # UAV1 (sysid 2) is silent from t = 12 s to 32 s of sim time.
     drop = Dropout(sysid=2, start_s=12.0, duration_s=20.0)
-    async with sim_and_service(short_dir, (drop,)) as (sim, service, cycles):
+    async with sim_and_service(short_dir, PAPER, dropouts=(drop,)) as (sim, service, cycles):
         await wait_for(lambda: any("UAV1" in c.silent for c in cycles), 20.0)
         assert sim.silent(2)
         await asyncio.sleep(1.0)  # some cycles planned without it
