@@ -225,23 +225,33 @@ def load_config(path: str | Path) -> Config:
     return config
 
 
+def _address(
+    host: str, port_text: str, lowest_port: int
+) -> tuple[ipaddress.IPv4Address | ipaddress.IPv6Address, int]:
+    """HOST (an IP address or localhost, IPv6 in brackets or not) and PORT parsed; ValueError
+    says why. Port 0 (any free one) only with ``lowest_port`` 0."""
+    host = "127.0.0.1" if host == "localhost" else host.strip("[]")
+    try:
+        port = int(port_text)
+    except ValueError:
+        raise ValueError(f"port {port_text!r} is not a number") from None
+    if not lowest_port <= port <= 65535:
+        hint = " (0: any free port)" if lowest_port == 0 else ""
+        raise ValueError(f"port must be {lowest_port}..65535{hint}, got {port}")
+    try:
+        ip = ipaddress.ip_address(host)
+    except ValueError:
+        raise ValueError(f"{host!r} is not an IP address (or localhost)") from None
+    return ip, port
+
+
 def parse_endpoint(text: str) -> Endpoint:
     """``udpin:HOST:PORT`` or ``udpout:HOST:PORT`` with a loopback HOST; ValueError says why."""
     mode, sep, rest = text.partition(":")
     host, sep2, port_text = rest.rpartition(":")
     if mode not in LINK_MODES or not sep or not sep2 or not host:
         raise ValueError(f"expected udpin:HOST:PORT or udpout:HOST:PORT, got {text!r}")
-    host = "127.0.0.1" if host == "localhost" else host.strip("[]")
-    try:
-        port = int(port_text)
-    except ValueError:
-        raise ValueError(f"port {port_text!r} is not a number") from None
-    if not 1 <= port <= 65535:
-        raise ValueError(f"port must be 1..65535, got {port}")
-    try:
-        ip = ipaddress.ip_address(host)
-    except ValueError:
-        raise ValueError(f"{host!r} is not an IP address (or localhost)") from None
+    ip, port = _address(host, port_text, lowest_port=1)
     if not ip.is_loopback:
         # The daemon runs next to ground control; radios and routers sit behind mavlink-router.
         raise ValueError(f"{host} is not a loopback address (127.0.0.0/8, ::1)")
@@ -383,17 +393,7 @@ def parse_listen(text: str, *, allow_remote: bool = False) -> tuple[str, int]:
     host, sep, port_text = text.rpartition(":")
     if not sep or not host:
         raise ValueError(f"expected HOST:PORT, e.g. 127.0.0.1:{DEFAULT_WEB_PORT}, got {text!r}")
-    host = "127.0.0.1" if host == "localhost" else host.strip("[]")
-    try:
-        port = int(port_text)
-    except ValueError:
-        raise ValueError(f"port {port_text!r} is not a number") from None
-    if not 0 <= port <= 65535:
-        raise ValueError(f"port must be 0..65535 (0: any free port), got {port}")
-    try:
-        ip = ipaddress.ip_address(host)
-    except ValueError:
-        raise ValueError(f"{host!r} is not an IP address (or localhost)") from None
+    ip, port = _address(host, port_text, lowest_port=0)
     if not ip.is_loopback and not allow_remote:
         raise ValueError(
             f"{host} is not a loopback address: the live map has no authentication; set "
