@@ -263,4 +263,9 @@ def test_replay_names_a_snapshot_that_differs(recording: Path, tmp_path: Path) -
     first = result.first_differing_cycle
     assert first is not None and first >= run.cycles[10].cycle
     assert result.first_cause is not None and "snapshot differs (ENEMY0." in result.first_cause
-    assert all(c.snapshot.same for c in result.cycles if c.cycle < first)
+    # Before the spoiled packets every snapshot is rebuilt bit for bit. Between them and the first
+    # differing plan a snapshot may differ and still give the same plan: the firefly moves depend
+    # on the order of the costs only, and a small change to one enemy's position can keep it.
+    spoiled_from = run.cycles[10].cycle
+    assert all(c.snapshot.same for c in result.cycles if c.cycle <= spoiled_from)
+    assert not next(c for c in result.cycles if c.cycle == first).snapshot.same
