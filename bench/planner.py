@@ -21,8 +21,11 @@ stderr. Stages:
 3. ``best_known``: the best feasible cost seen by long runs (improved FA with a large swarm and
    many iterations over several seeds, scipy DE with a large budget, then Nelder-Mead from the
    best point) and by every run of stages 1-2. ``gap_pct`` = 100 (cost - best) / best.
-4. ``nvn``: ``RhcPlanner.step`` time and feasibility at the paper budget on tiled N vs N layouts
-   (``bench/layouts.py``), N = 4, 8, 16, 32. If no benchmark run is feasible, a long improved-FA
+4. ``nvn``: ``RhcPlanner.step`` time and feasibility on tiled N vs N layouts
+   (``bench/layouts.py``), N = 4, 8, 16, 32, 64, 128, each twice: ``joint`` (one search of
+   D = N m at the paper budget) and ``decomposed`` (independent subproblems searched apart, their
+   budgets scaled to their dimension: ``planning/decompose.py``), with ``speedup_vs_joint``.
+   If no benchmark run is feasible, a long improved-FA
    run looks for a feasible witness, so that "never feasible" and "infeasible layout" differ.
 
 Own and NvN runs also report ``cpu_median_ms`` (``time.process_time``, all threads of this
@@ -77,8 +80,10 @@ class BenchConfig:
     best_de_population: int = 200
     best_de_generations: int = 2000
     best_polish_evals: int = 20000
-    nvn_sizes: tuple[int, ...] = (4, 8, 16, 32)
-    nvn_seeds: int = 20
+    nvn_sizes: tuple[int, ...] = (4, 8, 16, 32, 64, 128)
+    nvn_seeds: int = 10
+    nvn_joint_full_max: int = 32  # the joint search beyond this size (seconds a cycle): fewer seeds
+    nvn_joint_large_seeds: int = 3
     witness_population: int = 200
     witness_iterations: int = 500
     params_override: dict[str, Any] | None = None  # e.g. tiny budgets for the smoke test
@@ -180,6 +185,10 @@ class OwnRun:
     cost: float
     violation: float
     evaluations: int
+    groups: tuple[int, ...] = ()  # UAVs per subproblem (a production step)
+
+
+NVN_PLANNERS = ("joint", "decomposed")
 
 
 def own_step(
@@ -195,7 +204,8 @@ def own_step(
     result = plan.result
     if result is None:
         raise RuntimeError(f"{layout.name}: nothing to plan at t = 0")
-    return OwnRun(seconds, cpu, result.cost, result.total_violation, result.evaluations)
+    return OwnRun(seconds, cpu, result.cost, result.total_violation, result.evaluations,
+                  plan.groups)  # fmt: skip
 
 
 def own_minimize(sub: Subproblem, params: PlannerParams, variant: str, seed: int) -> OwnRun:
@@ -405,26 +415,43 @@ def _strip(candidates: Sequence[Json]) -> list[Json]:
 
 
 def nvn_stage(scenario: Scenario, params: PlannerParams, config: BenchConfig) -> list[Json]:
+    """Each size twice: the joint search of the paper (one problem of D = N m at Table 2's
+    budget) and the decomposed one (independent subproblems, budgets scaled to their dimension;
+    ``planning/decompose.py``), side by side on the same layout and seeds."""
     rows = []
     for n in config.nvn_sizes:
         layout = tiled_layout(n, scenario)
-        progress(f"nvn {n}v{n}: {config.nvn_seeds} seeds")
-        own_step(scenario, params, layout, "ifa", 10_000)  # warm-up
-        runs = [own_step(scenario, params, layout, "ifa", s) for s in range(config.nvn_seeds)]
-        row: Json = {
-            "n_uavs": n,
-            "layout": layout.name,
-            "area_half_width_km": layout.area_half_width_km,
-            "density_vs_paper": round(layout.density_vs_paper, 3),
-            "dimension": n * params.waypoints,
-            "timed": "RhcPlanner(seed).step(snapshot), improved FA, fresh planner",
-            **time_stats([r.seconds for r in runs]),
-            "cpu_median_ms": cpu_median_ms(runs),
-            "evaluations": runs[0].evaluations,
-            **cost_stats([r.cost for r in runs], [r.violation for r in runs], None),
-        }
-        row["feasible_plan_exists"] = feasibility(scenario, params, layout, runs, config)
-        rows.append(row)
+        runs_by: dict[str, list[OwnRun]] = {}
+        for planner in NVN_PLANNERS:
+            chosen = replace(params, decompose=planner == "decomposed")
+            seeds = config.nvn_seeds
+            if planner == "joint" and n > config.nvn_joint_full_max:
+                seeds = min(seeds, config.nvn_joint_large_seeds)
+            progress(f"nvn {n}v{n} {planner}: {seeds} seeds")
+            own_step(scenario, chosen, layout, "ifa", 10_000)  # warm-up
+            runs = [own_step(scenario, chosen, layout, "ifa", s) for s in range(seeds)]
+            runs_by[planner] = runs
+            rows.append({
+                "n_uavs": n,
+                "planner": planner,
+                "layout": layout.name,
+                "area_half_width_km": layout.area_half_width_km,
+                "density_vs_paper": round(layout.density_vs_paper, 3),
+                "dimension": n * params.waypoints,
+                "subproblems": len(runs[0].groups),
+                "largest_subproblem_uavs": max(runs[0].groups, default=0),
+                "timed": f"RhcPlanner(seed).step(snapshot), improved FA, {planner}, fresh planner",
+                **time_stats([r.seconds for r in runs]),
+                "cpu_median_ms": cpu_median_ms(runs),
+                "evaluations": runs[0].evaluations,
+                **cost_stats([r.cost for r in runs], [r.violation for r in runs], None),
+            })  # fmt: skip
+        every = [r for runs in runs_by.values() for r in runs]
+        exists = feasibility(scenario, params, layout, every, config)
+        for row in rows[-len(NVN_PLANNERS):]:
+            row["feasible_plan_exists"] = exists
+        joint, split = rows[-2]["median_ms"], rows[-1]["median_ms"]
+        rows[-1]["speedup_vs_joint"] = round(joint / split, 2) if split else None
     return rows
 
 

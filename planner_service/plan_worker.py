@@ -63,11 +63,14 @@ class PlannerSpec:
     seed: int
     turn_rate_dps: float | None = None  # the vehicles'; None: the rules' default
     pins: tuple[tuple[str, str], ...] = ()  # under auto: (UAV, enemy) named in the file
+    # Wall seconds a plan may search from when the child receives the snapshot (anytime: the
+    # best plan found by then); None: the full budget (offline, reproducible).
+    budget_s: float | None = None
 
     @classmethod
-    def of(cls, p: PlannerConfig) -> PlannerSpec:
+    def of(cls, p: PlannerConfig, budget_s: float | None = None) -> PlannerSpec:
         return cls(p.rules, p.params, p.speed_mps, p.area_half_width_km, p.seed, p.turn_rate_dps,
-                   p.pins)  # fmt: skip
+                   p.pins, budget_s)  # fmt: skip
 
     def build(self) -> RhcPlanner:
         return RhcPlanner(
@@ -155,8 +158,9 @@ def _serve(spec: PlannerSpec, conn: Connection) -> None:
             snapshot = conn.recv()
         except EOFError:
             return
+        deadline = None if spec.budget_s is None else time.monotonic() + spec.budget_s
         try:
-            conn.send(planner.step(snapshot))
+            conn.send(planner.step(snapshot, deadline))
         except Exception as exc:  # the parent logs it; this cycle is lost, not the daemon
             conn.send(PlannerFailed(f"{type(exc).__name__}: {exc}"))
 

@@ -195,7 +195,8 @@ def replay_run(run: RecordedRun, options: ReplayOptions, tlog: Path) -> ReplayRe
             planner = spec.build()
         last_pid = c.planner_pid
         t = time.perf_counter()
-        plan = planner.step(snap)
+        # A cycle cut short by the deadline is reproduced by running each search as far.
+        plan = planner.step(snap, caps=c.metrics.searches if c.metrics.cut_short else None)
         ms = (time.perf_counter() - t) * 1000.0
         replayed.append((c, plan, snapshot_difference(snap, c.snapshot), reset, ms))
         if progress is not None:

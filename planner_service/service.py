@@ -88,6 +88,10 @@ class CycleMetrics:
     coasting: tuple[str, ...]  # enemies silent beyond enemy_fresh_s, flown on
     lost: tuple[str, ...]  # enemies silent beyond enemy_coast_s, held as no-go regions
     operator: tuple[str, ...]  # UAVs the operator holds in another mode: not commanded
+    cut_short: bool = False  # the planning deadline stopped a search: the best plan by then
+    subproblems: int = 1  # independent groups of UAVs planned apart (planning/decompose.py)
+    # Cut short: the iterations each search ran, which replay runs to reproduce the plan.
+    searches: tuple[int, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -141,7 +145,7 @@ class Service:
         p = c.planner
         period = c.dt_s / c.time_scale
         self.planner = PlannerProcess(
-            PlannerSpec.of(p),
+            PlannerSpec.of(p, budget_s=p.params.deadline_fraction * period),
             timeout_s=p.cycle_timeout_wall_s(c.dt_s, c.time_scale),
         )
         # Every link's mission timing: each transfer uses that of the link the vehicle is heard on
@@ -157,6 +161,7 @@ class Service:
         }
         self._operator_held: set[str] = set()
         self.infeasible_cycles = 0  # cycles whose best plan broke a constraint (still flown)
+        self.cut_short_cycles = 0  # cycles whose search the planning deadline stopped
         self.strikes_seen: dict[str, float] = {}  # UAV -> t_s its strike was seen (evidence)
         # Who hunts whom now: the file's targets, then (auto) each plan's assignment; and every
         # strike seen, enemy -> the UAV that struck it. Under auto a UAV is never done: after its
@@ -456,6 +461,10 @@ class Service:
         self._note_assignment(plan)
         if not plan.feasible:
             self._note_infeasible(k, plan)
+        if plan.cut_short:
+            self.cut_short_cycles += 1
+            log.info("cycle %d: cut short by the planning deadline (%.0f ms): the best plans "
+                     "found by then", k, plan_ms)  # fmt: skip
         jobs, unchanged = self._submit(k, plan, started_unix)
         t_up = time.perf_counter()
         outcomes: list[UploadOutcome] = []
@@ -484,6 +493,9 @@ class Service:
             bytes_sent=self.link.bytes_sent() - bytes_before,
             overrun_ms=round(max(0.0, loop.time() - deadline) * 1000.0, 1),
             feasible=plan.feasible,
+            cut_short=plan.cut_short,
+            subproblems=len(plan.groups),
+            searches=plan.searches if plan.cut_short else (),
             cost=None if r is None else round(float(r.cost), 5),
             violation=None if r is None else round(r.total_violation, 5),
             done=tuple(sorted(self.done)),
@@ -543,6 +555,7 @@ class Service:
             "cycles_run": self.cycle_count,
             "overruns": self.overruns,
             "infeasible_cycles": self.infeasible_cycles,
+            "cut_short_cycles": self.cut_short_cycles,
             "loop_max_block_ms": round(self.probe.max_block_ms, 2),
             "signing": None
             if self.config.signing is None

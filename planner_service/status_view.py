@@ -13,6 +13,7 @@ def status_text(s: dict[str, Any]) -> str:
         f"planner-service {ident['sysid']}/{ident['compid']}, up {s['uptime_s']:.0f} s, "
         f"Δt {s['dt_s']:g} s (time scale {s['time_scale']:g}), {s['autopilot_flavour']}, "
         f"{s['cycles_run']} cycles, {s['overruns']} overruns, "
+        f"{s.get('cut_short_cycles', 0)} cut short by the planning deadline, "
         f"loop max block {s['loop_max_block_ms']:.1f} ms",
         "signing: "
         + (
@@ -57,8 +58,10 @@ def status_text(s: dict[str, Any]) -> str:
     lines.append("last cycles:")
     for c in s["last_cycles"][-5:]:
         up = "-" if c["upload_ms"] is None else f"{c['upload_ms']:.1f}"
+        cut = " (cut short)" if c.get("cut_short") else ""
         lines.append(
-            f"  #{c['cycle']:<5} t={c['t_s']:7.1f}s plan {c['plan_ms']:6.1f} ms, upload {up} ms, "
+            f"  #{c['cycle']:<5} t={c['t_s']:7.1f}s plan {c['plan_ms']:6.1f} ms{cut}, "
+            f"{c.get('subproblems', 1)} subproblems, upload {up} ms, "
             f"uploaded {c['uploaded']}/{c['planned']} (unchanged {c['unchanged']}, pending "
             f"{c['pending']}), retries {c['retries']}, {c['bytes_sent']} B"
         )

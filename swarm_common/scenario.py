@@ -105,6 +105,14 @@ class PlannerParams:
     holding_radius_km: float = 5.0
     holding_margin_km: float = 2.0  # holding points are kept this far inside the area
     warm_start: bool = True
+    # Independent subproblems (UAVs that cannot meet within the look-ahead) are searched apart,
+    # each with a budget scaled to its dimension (planning/decompose.py); false: one joint
+    # search at Table 2's budget, as in the paper.
+    decompose: bool = True
+    # The daemon's cycle is anytime: its searches stop by this fraction of Δt (wall clock) and
+    # the best plans found by then are taken (``cut short`` in the log and in status). Offline
+    # runs (simulate, replay, benchmarks) plan to the full budget, reproducibly.
+    deadline_fraction: float = 0.5
     precision: str = "float32"  # of the cost's hot path; float64 for reference runs
     # Who hunts whom (planning/assignment.py): "fixed", each UAV its named target for good (the
     # paper), or "auto", assigned from the snapshot to minimise the latest intercept, then their
@@ -318,6 +326,10 @@ def _read_planner(f: Fields) -> PlannerParams:
         holding_radius_km=f.number("holding_radius_km", d.holding_radius_km, lo=0.0, lo_open=True),
         holding_margin_km=f.number("holding_margin_km", d.holding_margin_km, lo=0.0),
         warm_start=f.boolean("warm_start", d.warm_start),
+        decompose=f.boolean("decompose", d.decompose),
+        deadline_fraction=f.number(
+            "deadline_fraction", d.deadline_fraction, lo=0.0, lo_open=True, hi=1.0
+        ),
         precision=f.string("precision", d.precision, choices=PRECISIONS),
     )
     f.reject_unknown()

@@ -21,6 +21,7 @@ share the problem's scratch buffers (a problem belongs to one planning cycle on 
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numba
@@ -106,6 +107,30 @@ class PlanBreakdown:
     def feasible(self) -> bool:
         return self.violation == 0.0
 
+    @classmethod
+    def merge(cls, parts: Sequence[PlanBreakdown]) -> PlanBreakdown:
+        """The breakdown of a plan made of the parts of independent subproblems
+        (``decompose``): costs and violations add, margins take the worst part."""
+        if len(parts) == 1:
+            return parts[0]
+        tiers = tuple(float(sum(t)) for t in zip(*(p.tiers for p in parts), strict=True))
+        return cls(
+            cost=sum(p.cost for p in parts),
+            violation=sum(tiers),
+            tiers=tiers,
+            yaw_cost=sum(p.yaw_cost for p in parts),
+            length_cost=sum(p.length_cost for p in parts),
+            threat_cost=sum(p.threat_cost for p in parts),
+            separation_cost=sum(p.separation_cost for p in parts),
+            violations={c.name: sum(p.violations[c.name] for p in parts) for c in CONSTRAINTS},
+            max_yaw_deg=max(p.max_yaw_deg for p in parts),
+            max_sweep_deg=max(p.max_sweep_deg for p in parts),
+            min_segment_km=min(p.min_segment_km for p in parts),
+            min_threat_distance_km=min(p.min_threat_distance_km for p in parts),
+            min_separation_km=min(p.min_separation_km for p in parts),
+            max_abs_coordinate_km=max(p.max_abs_coordinate_km for p in parts),
+        )
+
     @property
     def worst(self) -> tuple[str, float] | None:
         """The broken constraint of the most severe tier (largest violation within it)."""
@@ -129,39 +154,43 @@ def evaluate_rows(
     spacing_pairs: np.ndarray,
     k: FloatArray,
     same_index: bool,
+    group: np.ndarray,
     scratch: tuple[FloatArray, ...],
     rows: FloatArray,
 ) -> None:
-    """Fly every candidate, run every term into ``rows``, then eq. 9's sum and the tiers."""
+    """Fly every candidate, run every term into ``rows`` (N_ROWS, G, n), then eq. 9's sum and
+    the tiers of each subproblem g (``group[v]``: UAV v's)."""
     vx, vy, dur, t0, head_x, head_y, bulge, reach, sweep, judged = scratch[:10]
     lines, nearest, first, sample_x, sample_y, sample_pad, legs = scratch[10:]
     fly(y, uav, stations, k, vx, vy, dur, t0, head_x, head_y, bulge, reach, sweep, judged, legs)
     rows[:] = 0
     for r in MIN_ROWS:
         rows[r] = flight.BIG
-    reach_term(reach, rows)
-    disc_term(vx, vy, dur, t0, bulge, judged, uav, disc, k, rows, nearest, first)
+    reach_term(reach, group, rows)
+    disc_term(vx, vy, dur, t0, bulge, judged, uav, disc, k, group, rows, nearest, first)
     if sample_x.shape[0]:
         sample_positions(vx, vy, dur, t0, bulge, sample_x, sample_y, sample_pad)
-        escape_term(sample_x, sample_y, sample_pad, judged, disc, k, rows)
+        escape_term(sample_x, sample_y, sample_pad, judged, disc, k, group, rows)
     if same_index:  # the paper's eq. 6 between planned UAVs; fixed tracks at equal time
-        same_index_separation_term(vx, vy, uav, pairs, k, rows, nearest)
+        same_index_separation_term(vx, vy, uav, pairs, k, group, rows, nearest)
         pairs = pairs[:0]
     piece_lines(vx, vy, dur, t0, lines)
-    separation_term(lines, dur, t0, bulge, pairs, fixed_pairs, fixed_lines, k, rows, nearest)
-    spacing_term(vx, vy, uav, spacing_pairs, k, rows)
-    yaw_term(vx, vy, uav, k, rows)
-    segment_term(vx, vy, dur, uav, k, rows)
-    boundary_term(vx, vy, t0, bulge, judged, uav, k, rows)
-    sweep_margin(sweep, rows)
-    n = rows.shape[1]
-    for r in COST_ROWS:
-        for c in range(n):
-            rows[R_COST, c] += rows[r, c]
-    for i in range(CONSTRAINT_ROWS.shape[0]):
-        r, tier = CONSTRAINT_ROWS[i], R_TIER + CONSTRAINT_TIERS[i]
-        for c in range(n):
-            rows[tier, c] += rows[r, c]
+    separation_term(lines, dur, t0, bulge, pairs, fixed_pairs, fixed_lines, k, group, rows,
+                    nearest)  # fmt: skip
+    spacing_term(vx, vy, uav, spacing_pairs, k, group, rows)
+    yaw_term(vx, vy, uav, k, group, rows)
+    segment_term(vx, vy, dur, uav, k, group, rows)
+    boundary_term(vx, vy, t0, bulge, judged, uav, k, group, rows)
+    sweep_margin(sweep, group, rows)
+    n_groups, n = rows.shape[1], rows.shape[2]
+    for g in range(n_groups):
+        for r in COST_ROWS:
+            for c in range(n):
+                rows[R_COST, g, c] += rows[r, g, c]
+        for i in range(CONSTRAINT_ROWS.shape[0]):
+            r, tier = CONSTRAINT_ROWS[i], R_TIER + CONSTRAINT_TIERS[i]
+            for c in range(n):
+                rows[tier, g, c] += rows[r, g, c]
 
 
 class CostModel:
@@ -189,10 +218,11 @@ class CostModel:
         self.pairs = _pair_rows(*p.pairs)
         self.fixed_pairs = _pair_rows(*p.fixed_pairs)
         self.fixed_lines = fixed_lines(p.fixed, p.speed_kmps, p.lookahead_s).astype(dt)
-        a, b = np.triu_indices(f.n_uavs, k=1)
-        self.spacing_pairs = _pair_rows(a, b)
+        self.spacing_pairs = _pair_rows(*p.spacing_pairs)
         self.k = scalars(p).astype(dt)
         self.same_index = p.separation == "same_index"
+        self.group = np.ascontiguousarray(p.group, dtype=np.int64)
+        self.n_groups = int(self.group.max()) + 1 if self.group.size else 1
         self._scratch: dict[int, tuple[tuple[FloatArray, ...], FloatArray]] = {}
 
     def scratch(self, n: int) -> tuple[tuple[FloatArray, ...], FloatArray]:
@@ -217,17 +247,18 @@ class CostModel:
                 *(np.zeros((steps, n_uavs, n), dt) for _ in range(3)),  # the escape samples
                 np.zeros((flight.LEG_ROWS, n), dt),  # fly's per-leg results
             )
-            self._scratch[n] = (buffers, np.zeros((N_ROWS, n), dt))
+            self._scratch[n] = (buffers, np.zeros((N_ROWS, self.n_groups, n), dt))
         return self._scratch[n]
 
     def rows(self, offsets: FloatArray) -> FloatArray:
-        """``evaluate_rows`` for offsets (n, N, m) km; the rows (N_ROWS, n) are scratch."""
+        """``evaluate_rows`` for offsets (n, N, m) km; the rows (N_ROWS, G, n) are scratch."""
         offsets = np.asarray(offsets)
         y = np.ascontiguousarray(offsets.transpose(2, 1, 0), dtype=self.dtype)
         buffers, rows = self.scratch(offsets.shape[0])
         evaluate_rows(
             y, self.uav, self.stations, self.disc, self.pairs, self.fixed_pairs,
-            self.fixed_lines, self.spacing_pairs, self.k, self.same_index, buffers, rows,
+            self.fixed_lines, self.spacing_pairs, self.k, self.same_index, self.group, buffers,
+            rows,
         )  # fmt: skip
         return rows
 
@@ -304,14 +335,25 @@ def model_of(problem: HorizonProblem) -> CostModel:
 
 
 def evaluate(problem: HorizonProblem, offsets: FloatArray) -> Evaluation:
-    """Cost and violation per tier of n plans, offsets (n, N, m) in km, in one compiled pass."""
+    """Cost and violation per tier of n plans, offsets (n, N, m) in km, in one compiled pass:
+    over the whole problem, the subproblems of ``problem.group`` summed."""
+    rows = model_of(problem).rows(offsets)
+    return Evaluation(rows[R_COST].sum(axis=0), rows[R_TIER : R_TIER + N_TIERS].sum(axis=1))
+
+
+def evaluate_groups(problem: HorizonProblem, offsets: FloatArray) -> Evaluation:
+    """As ``evaluate``, per subproblem: cost (G, n), violation (N_TIERS, G, n)."""
     rows = model_of(problem).rows(offsets)
     return Evaluation(rows[R_COST].copy(), rows[R_TIER : R_TIER + N_TIERS].copy())
 
 
 def breakdown(problem: HorizonProblem, offsets: FloatArray) -> PlanBreakdown:
-    """Every term and margin of one plan, offsets (N, m)."""
-    rows = model_of(problem).rows(np.asarray(offsets, dtype=float)[None]).astype(float)[:, 0]
+    """Every term and margin of one plan, offsets (N, m) (of every subproblem, merged)."""
+    rows = model_of(problem).rows(np.asarray(offsets, dtype=float)[None]).astype(float)[..., 0]
+    return PlanBreakdown.merge([_breakdown_of(rows[:, g]) for g in range(rows.shape[1])])
+
+
+def _breakdown_of(rows: FloatArray) -> PlanBreakdown:
     tiers = tuple(float(rows[R_TIER + i]) for i in range(N_TIERS))
 
     def finite(name: str) -> float:

@@ -41,7 +41,8 @@ ever seen is returned.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -67,6 +68,11 @@ class FireflySettings:
     subgroup_fraction: float = 0.2  # C
     d_near: float = 10.0  # per mille of the bound, see the module docstring
 
+    @property
+    def evaluations(self) -> int:
+        """The budget: the first population, then one per iteration."""
+        return self.population * (1 + self.iterations)
+
     def __post_init__(self) -> None:
         if self.variant not in VARIANTS:
             raise ValueError(f"variant must be one of {VARIANTS}, got {self.variant!r}")
@@ -83,6 +89,8 @@ class OptimResult:
     history_cost: FloatArray  # (iterations + 1,) best-so-far cost after each iteration
     history_violation: FloatArray  # total over the tiers
     reinitialised: int  # fireflies re-drawn by the subgroup rule, over the run
+    iterations: int = 0  # run (t_max unless stopped by the deadline)
+    cut_short: bool = False  # the deadline stopped it before t_max
 
     @property
     def feasible(self) -> bool:
@@ -91,11 +99,6 @@ class OptimResult:
     @property
     def total_violation(self) -> float:
         return float(np.sum(self.violation))
-
-
-def _key(cost: FloatArray, violation: FloatArray, i: int) -> tuple[float, ...]:
-    """Candidate i's rank key: its violations tier by tier, then its cost."""
-    return (*violation[:, i].tolist(), cost.item(i))
 
 
 def _tiers(violation: FloatArray) -> FloatArray:
@@ -112,27 +115,33 @@ def brightness(order: np.ndarray) -> FloatArray:
 
 def deb_order(cost: FloatArray, violation: FloatArray) -> np.ndarray:
     """Indices best first: smaller violation tier by tier (violation (tiers, n) or (n,)), then
-    smaller cost (Deb's rules)."""
-    return np.lexsort((cost, *_tiers(violation)[::-1]))
+    smaller cost (Deb's rules). With a leading axis of searches (cost (G, n), violation
+    (tiers, G, n)): each search's order, (G, n)."""
+    tiers = violation if violation.ndim == cost.ndim + 1 else violation[None]
+    return np.lexsort((cost, *tiers[::-1]), axis=-1)
 
 
-def normalised_sq_distances(u: FloatArray) -> FloatArray:
-    """r_ij² = |u_i - u_j|² / D for all pairs, (n, n), as one matrix product.
+def normalised_sq_distances(u: FloatArray, dims: np.ndarray | None = None) -> FloatArray:
+    """r_ij² = |u_i - u_j|² / D for all pairs, (n, n), as one matrix product; for u (G, n, W)
+    of G searches (``dims`` (G,) their D, the columns past it zero), (G, n, n).
 
     |u_i - u_j|² = |u_i|² + |u_j|² - 2 u_i · u_j: with a_i = (-2 u_i, |u_i|², 1) / D and
     b_j = (u_j, 1, |u_j|²), a_i · b_j is the whole of it. In float32: the distances only choose
     whom to follow and how far, and flag crowding; the positions themselves stay in float64.
     """
-    n, d = u.shape
-    sq_norm = np.einsum("ij,ij->i", u, u)
-    a = np.empty((n, d + 2), dtype=np.float32)
-    np.multiply(u, -2.0 / d, out=a[:, :d], casting="same_kind")
-    np.multiply(sq_norm, 1.0 / d, out=a[:, d], casting="same_kind")
-    a[:, d + 1] = 1.0 / d
-    b_t = np.empty((d + 2, n), dtype=np.float32)
-    b_t[:d] = u.T
-    b_t[d] = 1.0
-    b_t[d + 1] = sq_norm
+    if u.ndim == 2:
+        return normalised_sq_distances(u[None])[0]
+    g, n, d = u.shape
+    scale = (1.0 / (np.full(g, d) if dims is None else np.asarray(dims))).astype(np.float32)
+    sq_norm = np.einsum("gij,gij->gi", u, u)
+    a = np.empty((g, n, d + 2), dtype=np.float32)
+    np.multiply(u, -2.0 * scale[:, None, None], out=a[..., :d], casting="same_kind")
+    np.multiply(sq_norm, scale[:, None], out=a[..., d], casting="same_kind")
+    a[..., d + 1] = scale[:, None]
+    b_t = np.empty((g, d + 2, n), dtype=np.float32)
+    b_t[:, :d] = u.transpose(0, 2, 1)
+    b_t[:, d] = 1.0
+    b_t[:, d + 1] = sq_norm
     d2 = a @ b_t
     np.maximum(d2, 0.0, out=d2)  # rounding can leave -1e-8 where u_i = u_j
     return d2
@@ -140,21 +149,44 @@ def normalised_sq_distances(u: FloatArray) -> FloatArray:
 
 def crowded_subgroups(sq_dist: FloatArray, d_near: float, fraction: float) -> np.ndarray:
     """Fireflies to re-draw (4.2.1): each i with more than n·C others within d_near, plus those
-    others. ``sq_dist`` are squared distances in the unit of ``d_near``."""
-    n = sq_dist.shape[0]
+    others. ``sq_dist`` are squared distances in the unit of ``d_near``, (n, n) or (G, n, n)."""
+    if sq_dist.ndim == 2:
+        return crowded_subgroups(sq_dist[None], d_near, fraction)[0]
+    g, n, _ = sq_dist.shape
     near = sq_dist < d_near * d_near
     limit = n * fraction
     # Every firefly is within d_near of itself: count the others only. A crowded firefly alone
     # has more than n·C near pairs, so few near pairs in all settles it without the row sums.
-    itself = near.diagonal()
+    itself = near[:, np.arange(n), np.arange(n)]
     if np.count_nonzero(near) - np.count_nonzero(itself) <= limit:
-        return np.zeros(n, dtype=bool)
+        return np.zeros((g, n), dtype=bool)
     # Counted by products with float32 0/1 (exact up to 2^24): faster than reductions.
     adjacent = near.astype(np.float32)
     crowded = adjacent @ np.ones(n, dtype=np.float32) - itself > limit
     if not crowded.any():
         return crowded
-    return crowded | (crowded.astype(np.float32) @ adjacent > 0.0)
+    return crowded | ((crowded.astype(np.float32)[:, None, :] @ adjacent)[:, 0, :] > 0.0)
+
+
+def _keys(cost: FloatArray, violation: FloatArray, index: np.ndarray) -> FloatArray:
+    """Each search's candidate ``index`` (G,) as its rank key: (tiers + 1, G), the tiers in
+    order, then the cost."""
+    searches = np.arange(cost.shape[0])
+    return np.concatenate([violation[:, searches, index], cost[None, searches, index]])
+
+
+def _less(a: FloatArray, b: FloatArray) -> np.ndarray:
+    """Key a before key b, per search (columns of (tiers + 1, G) keys): lexicographic, decided
+    by the first row where they differ."""
+    differ = a != b
+    first = differ.argmax(axis=0)
+    columns = np.arange(a.shape[1])
+    return differ[first, columns] & (a[first, columns] < b[first, columns])
+
+
+ManyObjective = Callable[[FloatArray], tuple[FloatArray, FloatArray]]
+"""Maps positions (G, n, W) in km of G searches (each using its first D_g columns) to (cost
+(G, n), violation (tiers, G, n)), each search's own."""
 
 
 class FireflyOptimizer:
@@ -170,99 +202,145 @@ class FireflyOptimizer:
         bound: float,
         rng: np.random.Generator,
         initial: FloatArray | None = None,
+        deadline: float | None = None,
+        iterations: int | None = None,
     ) -> OptimResult:
-        """Run t_max iterations. ``initial`` (k, D) km seeds the first k fireflies.
+        """Run t_max iterations (or ``iterations``, if fewer). ``initial`` (k, D) km seeds the
+        first k fireflies.
+
+        ``deadline`` (``time.monotonic``): no iteration starts after it, and the best plan found
+        so far is returned (anytime); ``cut_short`` says so. The draws of the iterations run are
+        those of a run with t_max set to their number, so a cut run is reproduced by that.
 
         Process-wide settings that make this fast (one BLAS thread, glibc keeping freed heap
         pages: ``planner_service.runtime``) are the process entry points' to make, not this."""
+
+        def many(x: FloatArray) -> tuple[FloatArray, FloatArray]:
+            cost, violation = objective(x[0])
+            return cost[None], _tiers(np.asarray(violation))[:, None]
+
+        seeds = None if initial is None else [initial]
+        return self.minimize_many(many, [dimension], bound, rng, seeds, deadline, iterations)[0]
+
+    def minimize_many(
+        self,
+        objective: ManyObjective,
+        dimensions: Sequence[int],
+        bound: float,
+        rng: np.random.Generator,
+        initial: Sequence[FloatArray | None] | None = None,
+        deadline: float | None = None,
+        iterations: int | None = None,
+    ) -> list[OptimResult]:
+        """G independent searches in lockstep, one per entry of ``dimensions``: each has its own
+        population, ranking, elite and best, and only the arrays are shared, so that a swarm of
+        small independent subproblems (``decompose``) pays the per-iteration cost once.
+        ``iterations``: stop after that many (a cut-short run reproduced), else t_max."""
         s = self.settings
-        n, d = s.population, dimension
-        u = rng.uniform(-1.0, 1.0, size=(n, d))
-        if initial is not None and len(initial):
-            seeds = np.clip(np.asarray(initial, dtype=float)[:n] / bound, -1.0, 1.0)
-            u[: len(seeds)] = seeds
-        cost, viol = self._evaluate(objective, u * bound)
+        t_max = s.iterations if iterations is None else min(iterations, s.iterations)
+        g, n, width = len(dimensions), s.population, max(dimensions)
+        dims = np.asarray(dimensions)
+        real = np.arange(width)[None, :] < dims[:, None]  # (G, W): the columns each one uses
+        u = rng.uniform(-1.0, 1.0, size=(g, n, width)) * real[:, None, :]
+        for i, seeds in enumerate(initial or ()):
+            if seeds is not None and len(seeds):
+                clipped = np.clip(np.asarray(seeds, dtype=float)[:n] / bound, -1.0, 1.0)
+                u[i, : len(clipped), : dims[i]] = clipped
+        cost, viol = objective(u * bound)
         evaluations = n
         order = deb_order(cost, viol)
-        best = int(order[0])
-        best_u, best_key = u[best].copy(), _key(cost, viol, best)
-        hist_c, hist_v = [best_key[-1]], [sum(best_key[:-1])]
+        searches = np.arange(g)
+        best_u = u[searches, order[:, 0]].copy()
+        best_key = _keys(cost, viol, order[:, 0])
+        history = [best_key.copy()]
         d_near_unit = s.d_near / 1000.0  # r_ij is already relative to the bound
-        reinitialised = 0
-        row_start = np.arange(n) * n  # flat index of each row of an (n, n) matrix
-        diagonal = row_start + np.arange(n)
+        reinitialised = np.zeros(g, dtype=int)
+        diagonal = np.arange(n)
+        across, along = searches[:, None], diagonal[None, :]  # index (G, n) by [across, along]
         # ln I_i0 by rank, in float32 like the distances it is compared with.
-        log_light_by_rank = np.log(brightness(np.arange(n))).astype(np.float32)
-        log_light = np.empty(n, dtype=np.float32)
+        log_light_by_rank = np.broadcast_to(
+            np.log(brightness(np.arange(n))).astype(np.float32), (g, n)
+        )
+        log_light = np.empty((g, n), dtype=np.float32)
         neg_gamma = np.float32(-s.gamma)
-        for k in range(s.iterations):
-            log_light[order] = log_light_by_rank
-            elite = int(order[0])
-            sq = normalised_sq_distances(u)
+        done = t_max
+        for k in range(t_max):
+            if deadline is not None and time.monotonic() >= deadline:
+                done = k
+                break
+            log_light[across, order] = log_light_by_rank
+            elite = order[:, 0]
+            sq = normalised_sq_distances(u, dims)
             # 4.2.1 on the positions the last location update produced: crowded subgroups
             # are re-drawn now, evaluated with this iteration's moves, and join the next
             # attraction round (the elite is never re-drawn).
             redraw = (
                 crowded_subgroups(sq, d_near_unit, s.subgroup_fraction)
                 if s.variant == "ifa"
-                else np.zeros(n, dtype=bool)
+                else np.zeros((g, n), dtype=bool)
             )
-            redraw[elite] = False
+            redraw[searches, elite] = False
             # Eq. 14 in logs: argmax_j I_j exp(-γ r_ij) = argmax_j (ln I_j - γ r_ij).
             score = np.sqrt(sq)
             if s.gamma != 1.0:
                 score *= np.float32(s.gamma)
-            np.subtract(log_light, score, out=score)  # row i: ln I_j - γ r_ij over j
-            score.put(diagonal, -np.inf)  # nobody follows itself
-            j = score.argmax(axis=1)
-            followed = row_start + j
-            attracted = score.take(followed) > log_light
-            beta = np.exp(sq.take(followed) * neg_gamma)  # eq. 17
+            np.subtract(log_light[:, None, :], score, out=score)  # row i: ln I_j - γ r_ij
+            score[:, diagonal, diagonal] = -np.inf  # nobody follows itself
+            j = score.argmax(axis=2)
+            attracted = score[across, along, j] > log_light
+            beta = np.exp(sq[across, along, j] * neg_gamma)
             if s.beta0 != 1.0:
-                beta *= np.float32(s.beta0)
+                beta *= np.float32(s.beta0)  # eq. 17
             # One draw per coordinate serves both moves, since a firefly makes only one of
             # them: S^k of eq. 18 where it is attracted, λ = 2 draw - 1 of eq. 15 where not.
-            draw = rng.random((n, d))
-            new_u = u.take(j, axis=0)
+            draw = rng.random((g, n, width))
+            new_u = u[across, j]
             new_u -= u
             if s.variant == "ifa":
                 new_u *= draw
-            new_u *= beta[:, None]
+            new_u *= beta[..., None]
             new_u += u
             # The few with no brighter firefly in sight walk instead (eq. 15).
-            alone = (~attracted).nonzero()[0]
+            alone = ~attracted
             alpha = s.alpha * s.alpha_damping**k
             new_u[alone] = u[alone] + ((2.0 * alpha) * draw[alone] - alpha)
             np.minimum(new_u, 1.0, out=new_u)
             np.maximum(new_u, -1.0, out=new_u)
+            if alone.any():
+                new_u *= real[:, None, :]  # the walk moved the columns a search does not use
             count = int(np.count_nonzero(redraw))
             if count:
-                new_u[redraw] = rng.uniform(-1.0, 1.0, size=(count, d))
-                reinitialised += count
-            new_cost, new_viol = self._evaluate(objective, new_u * bound)
+                rows = np.nonzero(redraw)[0]
+                new_u[redraw] = rng.uniform(-1.0, 1.0, size=(count, width)) * real[rows]
+                reinitialised += np.bincount(rows, minlength=g)
+            new_cost, new_viol = objective(new_u * bound)
             evaluations += n
             # The elite keeps its place unless its own trial move is better (elitism).
-            if not _key(new_cost, new_viol, elite) < _key(cost, viol, elite):
-                new_u[elite], new_cost[elite] = u[elite], cost[elite]
-                new_viol[:, elite] = viol[:, elite]
+            keep = ~_less(_keys(new_cost, new_viol, elite), _keys(cost, viol, elite))
+            if keep.any():
+                at, e = searches[keep], elite[keep]
+                new_u[at, e], new_cost[at, e] = u[at, e], cost[at, e]
+                new_viol[:, at, e] = viol[:, at, e]
             u, cost, viol = new_u, new_cost, new_viol
             order = deb_order(cost, viol)
-            i = int(order[0])
-            if _key(cost, viol, i) < best_key:
-                best_u, best_key = u[i].copy(), _key(cost, viol, i)
-            hist_c.append(best_key[-1])
-            hist_v.append(sum(best_key[:-1]))
-        return OptimResult(
-            x=best_u * bound,
-            cost=best_key[-1],
-            violation=np.array(best_key[:-1]),
-            evaluations=evaluations,
-            history_cost=np.array(hist_c),
-            history_violation=np.array(hist_v),
-            reinitialised=reinitialised,
-        )
-
-    @staticmethod
-    def _evaluate(objective: Objective, x: FloatArray) -> tuple[FloatArray, FloatArray]:
-        cost, violation = objective(x)
-        return cost, _tiers(np.asarray(violation))
+            top = _keys(cost, viol, order[:, 0])
+            better = _less(top, best_key)
+            if better.any():
+                best_u[better] = u[searches[better], order[better, 0]]
+                best_key[:, better] = top[:, better]
+            history.append(best_key.copy())
+        trail = np.stack(history)  # (iterations + 1, tiers + 1, G)
+        return [
+            OptimResult(
+                x=best_u[i, : dims[i]] * bound,
+                cost=float(best_key[-1, i]),
+                violation=best_key[:-1, i].astype(float),
+                evaluations=evaluations,
+                history_cost=trail[:, -1, i].astype(float),
+                history_violation=trail[:, :-1, i].sum(axis=1).astype(float),
+                reinitialised=int(reinitialised[i]),
+                iterations=done,
+                cut_short=done < s.iterations,
+            )
+            for i in range(g)
+        ]

@@ -98,12 +98,19 @@ class HorizonProblem:
     # (N, 5): each UAV's hunted target now (x, y km, vx, vy km/s) and its strike range (0: not
     # hunting): its path is judged only until the strike (``flight``). None: nobody hunts.
     strike_target: FloatArray | None = None
+    # (N,) the subproblem of each UAV, 0 .. G-1, when independent subproblems are searched
+    # together (``decompose``: the cost keeps a cost and tiers per subproblem). None: one.
+    group_of: np.ndarray | None = None
     # What the cost derives from the rest on first use (its packed model): one cycle's data.
     cache: dict[str, object] = field(default_factory=dict, compare=False, repr=False)
 
     @property
     def n_uavs(self) -> int:
         return self.frame.n_uavs
+
+    @property
+    def group(self) -> np.ndarray:
+        return np.zeros(self.n_uavs, dtype=int) if self.group_of is None else self.group_of
 
     @property
     def dimension(self) -> int:
@@ -127,6 +134,14 @@ class HorizonProblem:
             keep = np.hypot(*(o[a] - o[b]).T) <= self._reach_km
             a, b = a[keep], b[keep]
         return a, b
+
+    @cached_property
+    def spacing_pairs(self) -> tuple[np.ndarray, np.ndarray]:
+        """Unordered pairs (a, b) of planned UAVs in eq. 13's spread cost: those the separation
+        broad phase keeps. Two UAVs that cannot close to d_min within the look-ahead need no
+        incentive to spread, and leaving them out keeps the swarm's coupling to one pair graph
+        (``decompose``)."""
+        return self.pairs
 
     @cached_property
     def fixed_pairs(self) -> tuple[np.ndarray, np.ndarray]:

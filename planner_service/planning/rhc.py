@@ -15,8 +15,9 @@ keep their separation from them (they fly straight on, as far as we know).
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -25,7 +26,14 @@ from planner_service.planning.cost import (
     PlanBreakdown,
     breakdown,
     evaluate,
+    evaluate_groups,
     model_of,
+)
+from planner_service.planning.decompose import (
+    combined_result,
+    group_settings,
+    interaction_groups,
+    subproblem,
 )
 from planner_service.planning.equal_step import EqualStepFrame, FloatArray
 from planner_service.planning.firefly import (
@@ -72,10 +80,42 @@ class CyclePlan:
     result: OptimResult | None  # None when nothing was left to plan
     breakdown: PlanBreakdown | None
     assignment: Assignment | None = None  # under auto: who hunts whom this cycle, and why
+    groups: tuple[int, ...] = ()  # UAVs in each independent subproblem (``decompose``)
+    searches: tuple[int, ...] = ()  # iterations each search ran, in order (``SearchClock``)
 
     @property
     def feasible(self) -> bool:
         return self.result is None or self.result.feasible
+
+    @property
+    def cut_short(self) -> bool:
+        """The deadline stopped a search before its budget: the best plan found by then."""
+        return self.result is not None and self.result.cut_short
+
+
+@dataclass
+class SearchClock:
+    """The searches of one cycle: the deadline they share (``time.monotonic``; None: none) and
+    how many iterations each ran, in order. ``caps``: those counts from a cut-short cycle, so
+    that running each search to its count reproduces it (replay)."""
+
+    deadline: float | None = None
+    caps: tuple[int, ...] | None = None
+    ran: list[int] = field(default_factory=list)
+
+    def share(self, weights: Sequence[int]) -> float | None:
+        """The next search's deadline: the time left, shared in proportion to the budgets of
+        the searches still to run (``weights``, the next one's first)."""
+        if self.deadline is None:
+            return None
+        now = time.monotonic()
+        return now + max(0.0, self.deadline - now) * weights[0] / sum(weights)
+
+    def cap(self) -> int | None:
+        """The iterations the next search may run (None: its budget)."""
+        if self.caps is None or len(self.ran) >= len(self.caps):
+            return None
+        return self.caps[len(self.ran)]
 
 
 def is_done(uav: OwnState, snapshot: Snapshot, rules: Rules) -> bool:
@@ -372,47 +412,132 @@ class RhcPlanner:
     def engagement_complete(self, snapshot: Snapshot) -> bool:
         return all(is_done(u, snapshot, self.rules) for u in snapshot.own)
 
-    def step(self, snapshot: Snapshot) -> CyclePlan:
+    def step(
+        self,
+        snapshot: Snapshot,
+        deadline: float | None = None,
+        caps: tuple[int, ...] | None = None,
+    ) -> CyclePlan:
+        """Plan one cycle. ``deadline`` (``time.monotonic``): the searches stop by then and the
+        best plans found so far are taken (``CyclePlan.cut_short``). ``caps``: the iterations
+        each search of a cut-short cycle ran (``CyclePlan.searches``), to reproduce it."""
         snapshot, assignment = self.assign(snapshot)
-        return replace(self._step(snapshot), assignment=assignment)
+        clock = SearchClock(deadline, caps)
+        plan = self._step(snapshot, clock)
+        return replace(plan, assignment=assignment, searches=tuple(clock.ran))
 
-    def _step(self, snapshot: Snapshot) -> CyclePlan:
+    def _step(self, snapshot: Snapshot, clock: SearchClock) -> CyclePlan:
         planned = self.planned_uavs(snapshot)
         if not planned:
             return CyclePlan(snapshot.t_s, (), None, None)
-        hunt = self._solve(snapshot, planned, frozenset())
-        blocked = frozenset(u.id for v, u in enumerate(planned) if self._blocked(hunt, v))
-        if not blocked:
-            return self._commit(snapshot, planned, hunt, frozenset())
-        hold = self._solve(snapshot, planned, blocked)
-        if tuple(hold[1].violation) < tuple(hunt[1].violation):
-            return self._commit(snapshot, planned, hold, blocked)
-        return self._commit(snapshot, planned, hunt, frozenset())
+        hunt = self._pose(snapshot, planned, frozenset())
+        groups = self._groups(hunt)
+        parts = self._solve_groups(hunt, groups, planned, frozenset(), clock)
+        blocked = frozenset(
+            planned[v].id
+            for g, part in zip(groups, parts, strict=True)
+            for k, v in enumerate(g)
+            if self._blocked(part, k)
+        )
+        held: set[str] = set()
+        if blocked:
+            hold = self._pose(snapshot, planned, blocked)
+            redo = [i for i, g in enumerate(groups) if any(planned[v].id in blocked for v in g)]
+            again = self._solve_groups(hold, [groups[i] for i in redo], planned, blocked, clock)
+            for i, candidate in zip(redo, again, strict=True):
+                if tuple(candidate[1].violation) < tuple(parts[i][1].violation):
+                    parts[i] = candidate
+                    held |= {planned[v].id for v in groups[i] if planned[v].id in blocked}
+        return self._commit(snapshot, planned, groups, parts, frozenset(held))
 
-    def _solve(
+    def _solve_groups(
+        self,
+        problem: HorizonProblem,
+        groups: Sequence[np.ndarray],
+        planned: list[OwnState],
+        holding: frozenset[str],
+        clock: SearchClock,
+    ) -> list[tuple[HorizonProblem, OptimResult]]:
+        """Each group's subproblem searched; groups of one size (one budget) together, in one
+        ``minimize_many`` over their union (``decompose``), the time left to the deadline
+        shared in proportion to the budgets."""
+        m = problem.frame.m
+        sizes = sorted({len(g) for g in groups})
+        buckets = [[i for i, g in enumerate(groups) if len(g) == size] for size in sizes]
+        weights = [self._settings_for(size * m).evaluations * len(b)
+                   for size, b in zip(sizes, buckets, strict=True)]  # fmt: skip
+        out: dict[int, tuple[HorizonProblem, OptimResult]] = {}
+        for n_bucket, bucket in enumerate(buckets):
+            members = [groups[i] for i in bucket]
+            solved = self._solve_bucket(problem, members, planned, holding, clock,
+                                        clock.share(weights[n_bucket:]))  # fmt: skip
+            out.update(zip(bucket, solved, strict=True))
+        return [out[i] for i in range(len(groups))]
+
+    def _solve_bucket(
+        self,
+        problem: HorizonProblem,
+        groups: list[np.ndarray],
+        planned: list[OwnState],
+        holding: frozenset[str],
+        clock: SearchClock,
+        deadline: float | None,
+    ) -> list[tuple[HorizonProblem, OptimResult]]:
+        """Groups of one size searched side by side on their union, each with its own ranking
+        (the union's cost keeps a cost and tiers per group)."""
+        size, m = len(groups[0]), problem.frame.m
+        union = np.concatenate(groups)
+        local = np.repeat(np.arange(len(groups)), size)
+        joint = subproblem(problem, union, group_of=local)
+        dim = size * m
+        seeds = self._seeds(joint, [planned[v] for v in union], holding)
+
+        def objective(x: FloatArray) -> tuple[FloatArray, FloatArray]:
+            offsets = x.transpose(1, 0, 2).reshape(x.shape[1], len(union), m)
+            ev = evaluate_groups(joint, offsets)
+            return ev.cost, ev.violation
+
+        split = [None if seeds is None else seeds[:, i * dim : (i + 1) * dim]
+                 for i in range(len(groups))]  # fmt: skip
+        optimizer = FireflyOptimizer(self._settings_for(dim))
+        bound = problem.offset_bound_km
+        results = optimizer.minimize_many(
+            objective, [dim] * len(groups), bound, self.rng, split, deadline, clock.cap()
+        )
+        clock.ran.append(results[0].iterations)
+        solved = []
+        for g, result, start in zip(groups, results, split, strict=True):
+            part = subproblem(problem, g)
+            if not result.feasible and size > 1:
+                result = self._polish(part, result, start, clock, deadline)
+            solved.append((part, result))
+        return solved
+
+    def _pose(
         self, snapshot: Snapshot, planned: list[OwnState], holding: frozenset[str]
-    ) -> tuple[HorizonProblem, OptimResult]:
-        problem = build_problem(
-            snapshot,
-            planned,
-            self.rules,
-            self.params,
-            self.speed_kmps,
-            self.area_half_width_km,
-            self.turn_rate_dps,
-            holding,
-        )
-        dim, objective = objective_for(problem)
-        seeds = self._seeds(problem, planned, holding)
-        result = self.optimizer.minimize(
-            objective, dim, problem.offset_bound_km, self.rng, initial=seeds
-        )
-        if not result.feasible and problem.n_uavs > 1:
-            result = self._polish(problem, result, seeds)
-        return problem, result
+    ) -> HorizonProblem:
+        return build_problem(snapshot, planned, self.rules, self.params, self.speed_kmps,
+                             self.area_half_width_km, self.turn_rate_dps, holding)  # fmt: skip
+
+    def _groups(self, problem: HorizonProblem) -> tuple[np.ndarray, ...]:
+        if not self.params.decompose:
+            return (np.arange(problem.n_uavs),)
+        return interaction_groups(problem)
+
+    def _settings_for(self, dimension: int) -> FireflySettings:
+        """The search budget of a (sub)problem: Table 2's, or scaled to its dimension."""
+        base = self.optimizer.settings
+        if not self.params.decompose:
+            return base
+        return group_settings(base, dimension, self.params.waypoints)
 
     def _polish(
-        self, problem: HorizonProblem, result: OptimResult, seeds: FloatArray | None
+        self,
+        problem: HorizonProblem,
+        result: OptimResult,
+        seeds: FloatArray | None,
+        clock: SearchClock,
+        deadline: float | None,
     ) -> OptimResult:
         """UAV by UAV, the best plan's block of offsets optimised again with the others held.
 
@@ -423,6 +548,7 @@ class RhcPlanner:
         n_uavs, m = problem.n_uavs, problem.frame.m
         best = result.x.copy()
         evaluations = result.evaluations
+        cut_short = result.cut_short
         for v in range(n_uavs):
             block = slice(v * m, (v + 1) * m)
 
@@ -436,9 +562,12 @@ class RhcPlanner:
             if seeds is not None:
                 starts += [s[block] for s in seeds]
             polished = self.polisher.minimize(
-                objective, m, problem.offset_bound_km, self.rng, initial=np.stack(starts)
+                objective, m, problem.offset_bound_km, self.rng, initial=np.stack(starts),
+                deadline=deadline, iterations=clock.cap(),
             )
+            clock.ran.append(polished.iterations)
             evaluations += polished.evaluations
+            cut_short = cut_short or polished.cut_short
             best[block] = polished.x
         final = evaluate(problem, best.reshape(1, n_uavs, m))
         return replace(
@@ -447,6 +576,7 @@ class RhcPlanner:
             cost=float(final.cost[0]),
             violation=final.violation[:, 0].astype(float),
             evaluations=evaluations,
+            cut_short=cut_short,
         )
 
     def _blocked(self, solved: tuple[HorizonProblem, OptimResult], v: int) -> bool:
@@ -465,23 +595,40 @@ class RhcPlanner:
         self,
         snapshot: Snapshot,
         planned: list[OwnState],
-        solved: tuple[HorizonProblem, OptimResult],
+        groups: tuple[np.ndarray, ...],
+        parts: list[tuple[HorizonProblem, OptimResult]],
         holding: frozenset[str],
     ) -> CyclePlan:
-        problem, result = solved
-        offsets = result.x.reshape(problem.frame.n_uavs, problem.frame.m)
-        points = problem.frame.decode(offsets)
-        px, py = points[..., 0], points[..., 1]
-        model = model_of(problem)
-        flights = flown_paths(offsets, model.uav, model.stations, model.k)
-        plans = []
-        for v, uav in enumerate(planned):
-            used = int(problem.frame.waypoints_used[v])
-            keep = [*range(1, used + 1), px.shape[-1] - 1]
-            waypoints = tuple((float(px[v, i]), float(py[v, i])) for i in keep)
-            plans.append(UavPlan(uav.id, waypoints, flights[v], uav.id in holding, uav.target))
-            self.warm_start[(uav.id, uav.id in holding)] = np.column_stack([px[v], py[v]])
-        return CyclePlan(snapshot.t_s, tuple(plans), result, breakdown(problem, offsets))
+        """Each component's best offsets decoded into its UAVs' waypoints (and kept as the next
+        cycle's warm start); the components' results and breakdowns put together."""
+        plans: list[UavPlan] = []
+        breakdowns: list[PlanBreakdown] = []
+        for members, (problem, result) in zip(groups, parts, strict=True):
+            offsets = result.x.reshape(problem.frame.n_uavs, problem.frame.m)
+            points = problem.frame.decode(offsets)
+            px, py = points[..., 0], points[..., 1]
+            model = model_of(problem)
+            flights = flown_paths(offsets, model.uav, model.stations, model.k)
+            for k, v in enumerate(members):
+                uav = planned[v]
+                used = int(problem.frame.waypoints_used[k])
+                keep = [*range(1, used + 1), px.shape[-1] - 1]
+                waypoints = tuple((float(px[k, i]), float(py[k, i])) for i in keep)
+                plans.append(UavPlan(uav.id, waypoints, flights[k], uav.id in holding, uav.target))
+                self.warm_start[(uav.id, uav.id in holding)] = np.column_stack([px[k], py[k]])
+            breakdowns.append(breakdown(problem, offsets))
+        order = {u.id: i for i, u in enumerate(planned)}
+        plans.sort(key=lambda p: order[p.id])
+        if len(parts) == 1:
+            result, merged = parts[0][1], breakdowns[0]
+        else:
+            m = parts[0][0].frame.m
+            result = combined_result(
+                [(g, r) for g, (_, r) in zip(groups, parts, strict=True)], len(planned), m
+            )
+            merged = PlanBreakdown.merge(breakdowns)
+        return CyclePlan(snapshot.t_s, tuple(plans), result, merged,
+                         groups=tuple(len(g) for g in groups))  # fmt: skip
 
     def _seeds(
         self, problem: HorizonProblem, planned: list[OwnState], holding: frozenset[str]
@@ -530,16 +677,7 @@ def _spread_turn(problem: HorizonProblem) -> FloatArray:
 
 def _solo(problem: HorizonProblem, v: int) -> HorizonProblem:
     """UAV v's part of the problem alone: its frame row, heading, discs and strike target."""
-    f = problem.frame
-    rows = slice(v, v + 1)
-    frame = EqualStepFrame(
-        f.origin[rows], f.target[rows], f.cos[rows], f.sin[rows], f.along[rows], f.active[rows]
-    )
-    d = problem.discs
-    discs = Discs(d.pos, d.vel, d.missile_km, d.keepout_km, d.threat_km, d.mask[rows])
-    strike = None if problem.strike_target is None else problem.strike_target[rows]
-    return replace(problem, frame=frame, heading_rad=problem.heading_rad[rows], discs=discs,
-                   fixed=(), strike_target=strike, cache={})  # fmt: skip
+    return replace(subproblem(problem, np.array([v])), fixed=())
 
 
 def _turn_first(problem: HorizonProblem) -> FloatArray:

@@ -2,10 +2,12 @@
 
 Every term is one compiled function over the whole population that computes its measure for
 every candidate (a turn, a length, a clearance) and from it, in the same place, its weighted
-cost (eq. 9), its violation and its margin, into rows of ``rows`` (ROW_NAMES, n). The fused
-evaluation (``cost.evaluate_rows``) calls them in turn; ``cost.breakdown`` reads the same rows
-for one plan. Adding a constraint is one function here, one entry in ``CONSTRAINTS`` and its call
-in ``cost.evaluate_rows``.
+cost (eq. 9), its violation and its margin, into rows of ``rows`` (ROW_NAMES, G, n): one block
+per subproblem g, the one UAV v's terms go to being ``group[v]`` (a pair's: its first UAV's;
+G = 1 for a joint problem, several when independent subproblems are searched together,
+``decompose``). The fused evaluation (``cost.evaluate_rows``) calls them in turn;
+``cost.breakdown`` reads the same rows for one plan. Adding a constraint is one function here,
+one entry in ``CONSTRAINTS`` and its call in ``cost.evaluate_rows``.
 
 The paths are the flown ones (``flight``): the arc from the current heading to P_1, its chord
 judged with its bulge, and the run-on after T to the end of the look-ahead. The "∞" branches of
@@ -127,12 +129,13 @@ MIN_ROWS = np.array([R_MIN_THREAT, R_MIN_SEPARATION, R_MIN_SEGMENT])
 
 # -- P_1 reachable (the flown model's own precondition) ------------------------------------
 @numba.njit(cache=True, error_model="numpy")
-def reach_term(reach: FloatArray, rows: FloatArray) -> None:
+def reach_term(reach: FloatArray, group: np.ndarray, rows: FloatArray) -> None:
     """How far waypoints are inside the turn circle (or behind within 2R), summed."""
     n_uavs, n = reach.shape
     for v in range(n_uavs):
+        g = group[v]
         for c in range(n):
-            rows[R_REACH, c] += max(reach[v, c], ZERO)
+            rows[R_REACH, g, c] += max(reach[v, c], ZERO)
 
 
 # -- eq. 4, 5, 12: discs (threats, missile ranges, loiter circles) -------------------------
@@ -147,6 +150,7 @@ def disc_term(
     uav: FloatArray,
     disc: FloatArray,
     k: FloatArray,
+    group: np.ndarray,  # (N,): the subproblem of each UAV (``decompose``), a row block each
     rows: FloatArray,
     dist: FloatArray,  # scratch (n,)
     first: FloatArray,  # scratch (n,)
@@ -160,6 +164,7 @@ def disc_term(
     n_pieces, n_uavs, n = dur.shape
     w_threat, min_sep = k[K_W_THREAT], k[K_MIN_SEPARATION]
     for v in range(n_uavs):
+        g = group[v]
         used = int(uav[U_USED, v])
         for j in range(disc.shape[1]):
             x0, y0 = disc[D_X, j, v], disc[D_Y, j, v]
@@ -186,17 +191,17 @@ def disc_term(
                     dist[c] = d if t < judged[v, c] else BIG
                 if missile > ZERO:
                     for c in range(n):
-                        rows[R_MISSILE, c] += max(missile - dist[c], ZERO)
+                        rows[R_MISSILE, g, c] += max(missile - dist[c], ZERO)
                 if keepout > ZERO:
                     for c in range(n):
-                        rows[R_KEEPOUT, c] += max(keepout - dist[c], ZERO)
+                        rows[R_KEEPOUT, g, c] += max(keepout - dist[c], ZERO)
                         clear = dist[c] - keepout + min_sep
-                        rows[R_MIN_SEPARATION, c] = min(rows[R_MIN_SEPARATION, c], clear)
+                        rows[R_MIN_SEPARATION, g, c] = min(rows[R_MIN_SEPARATION, g, c], clear)
                 if threat <= ZERO:
                     continue
                 for c in range(n):
-                    rows[R_THREAT, c] += max(threat - dist[c], ZERO)
-                    rows[R_MIN_THREAT, c] = min(rows[R_MIN_THREAT, c], dist[c])
+                    rows[R_THREAT, g, c] += max(threat - dist[c], ZERO)
+                    rows[R_MIN_THREAT, g, c] = min(rows[R_MIN_THREAT, g, c], dist[c])
                 if i == n_pieces - 1 or i // 2 > used:
                     continue  # the run-on after T, and unused segments, cost nothing
                 weight = w_threat * threat
@@ -205,7 +210,7 @@ def disc_term(
                         first[c] = dist[c]
                 else:  # the paper's segment i // 2: its arc and tangent together
                     for c in range(n):
-                        rows[R_THREAT_COST, c] += weight / max(min(dist[c], first[c]), TINY)
+                        rows[R_THREAT_COST, g, c] += weight / max(min(dist[c], first[c]), TINY)
 
 
 # -- the next seconds against an enemy that turns toward us now ---------------------------------
@@ -217,6 +222,7 @@ def escape_term(
     judged: FloatArray,
     disc: FloatArray,
     k: FloatArray,
+    group: np.ndarray,
     rows: FloatArray,
 ) -> None:
     """Enemies change course without warning, and the constant-velocity prediction the other
@@ -229,6 +235,7 @@ def escape_term(
     steps, n_uavs, n = px.shape
     speed = k[K_SPEED]
     for v in range(n_uavs):
+        g = group[v]
         for j in range(disc.shape[1]):
             missile = disc[D_MISSILE, j, v]
             if missile <= ZERO:
@@ -242,7 +249,7 @@ def escape_term(
                     dx, dy = px[step, v, c] - x0, py[step, v, c] - y0
                     d = np.sqrt(dx * dx + dy * dy) - pad[step, v, c]
                     excess = max(limit - d, ZERO)
-                    rows[R_ESCAPE, c] += excess if t < judged[v, c] else ZERO
+                    rows[R_ESCAPE, g, c] += excess if t < judged[v, c] else ZERO
 
 
 # -- eq. 6 at equal time (decision 6), over the flown pieces --------------------------------
@@ -274,6 +281,7 @@ def separation_term(
     fixed_pairs: np.ndarray,
     fixed_lines: FloatArray,
     k: FloatArray,
+    group: np.ndarray,
     rows: FloatArray,
     nearest: FloatArray,  # scratch (n,)
 ) -> None:
@@ -320,7 +328,7 @@ def separation_term(
                     d -= on_arc[0] * bulge[ai, a, c] + on_arc[1] * bulge[bj, b, c]
                     d = d if hi >= lo else BIG  # never flown at the same time
                     nearest[c] = min(nearest[c], d)
-        _close_pair(nearest, min_sep, rows)
+        _close_pair(nearest, min_sep, group[a], rows)
     for p in range(fixed_pairs.shape[0]):
         a, f = fixed_pairs[p, 0], fixed_pairs[p, 1]
         nearest[:] = BIG
@@ -348,20 +356,20 @@ def separation_term(
                     d = np.sqrt(ex * ex + ey * ey) - on_arc_f * bulge[arc, a, c]
                     d = d if hi >= lo else BIG
                     nearest[c] = min(nearest[c], d)
-        _close_pair(nearest, min_sep, rows)
+        _close_pair(nearest, min_sep, group[a], rows)
 
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
-def _close_pair(nearest: FloatArray, min_sep: float, rows: FloatArray) -> None:
+def _close_pair(nearest: FloatArray, min_sep: float, g: int, rows: FloatArray) -> None:
     for c in range(nearest.shape[0]):
-        rows[R_SEPARATION, c] += max(min_sep - nearest[c], ZERO)
-        rows[R_MIN_SEPARATION, c] = min(rows[R_MIN_SEPARATION, c], nearest[c])
+        rows[R_SEPARATION, g, c] += max(min_sep - nearest[c], ZERO)
+        rows[R_MIN_SEPARATION, g, c] = min(rows[R_MIN_SEPARATION, g, c], nearest[c])
 
 
 @numba.njit(cache=True, error_model="numpy")
 def same_index_separation_term(
     vx: FloatArray, vy: FloatArray, uav: FloatArray, pairs: np.ndarray, k: FloatArray,
-    rows: FloatArray, nearest: FloatArray,
+    group: np.ndarray, rows: FloatArray, nearest: FloatArray,
 ) -> None:  # fmt: skip
     """The paper's literal eq. 6 (``separation: same_index``): d(P_vi, P_ui) >= d_min over the
     waypoints both use."""
@@ -375,14 +383,14 @@ def same_index_separation_term(
             for c in range(n):
                 dx, dy = vx[at, a, c] - vx[at, b, c], vy[at, a, c] - vy[at, b, c]
                 nearest[c] = min(nearest[c], np.sqrt(dx * dx + dy * dy))
-        _close_pair(nearest, k[K_MIN_SEPARATION], rows)
+        _close_pair(nearest, k[K_MIN_SEPARATION], group[a], rows)
 
 
 # -- eq. 13: the spacing cost at equal indices ------------------------------------------------
 @numba.njit(cache=True, error_model="numpy")
 def spacing_term(
     vx: FloatArray, vy: FloatArray, uav: FloatArray, pairs: np.ndarray, k: FloatArray,
-    rows: FloatArray,
+    group: np.ndarray, rows: FloatArray,
 ) -> None:  # fmt: skip
     """Eq. 13's finite branch, Σ over ordered pairs (v, u) and the waypoints i both use of
     d_min / d(P_vi, P_ui): a soft incentive to spread out. What keeps aircraft apart is the
@@ -391,18 +399,19 @@ def spacing_term(
     weight = TWO * k[K_MIN_SEPARATION] * k[K_W_SEPARATION]  # (v, u) and (u, v)
     for p in range(pairs.shape[0]):
         a, b = pairs[p, 0], pairs[p, 1]
+        g = group[a]
         shared = min(int(uav[U_USED, a]), int(uav[U_USED, b]))
         for i in range(1, shared + 1):
             at = 2 * i  # the vertex of P_i
             for c in range(n):
                 dx, dy = vx[at, a, c] - vx[at, b, c], vy[at, a, c] - vy[at, b, c]
-                rows[R_SEPARATION_COST, c] += weight / max(np.sqrt(dx * dx + dy * dy), TINY)
+                rows[R_SEPARATION_COST, g, c] += weight / max(np.sqrt(dx * dx + dy * dy), TINY)
 
 
 # -- eq. 1, 10: the turn at each waypoint -------------------------------------------------------
 @numba.njit(cache=True, error_model="numpy")
 def yaw_term(vx: FloatArray, vy: FloatArray, uav: FloatArray, k: FloatArray,
-             rows: FloatArray) -> None:  # fmt: skip
+             group: np.ndarray, rows: FloatArray) -> None:  # fmt: skip
     """Eq. 1 as the paper writes it, on the plan: |Δφ| at P_1 .. P_m (those in use) between the
     chords P_i-1 P_i and P_i P_i+1 (P_0 = O), Δφ = atan2(|in × out|, in · out). What the vehicle
     turns on the way is flown by ``flight`` and judged by the other terms; this is the paper's
@@ -410,22 +419,23 @@ def yaw_term(vx: FloatArray, vy: FloatArray, uav: FloatArray, k: FloatArray,
     n_uavs, n = vx.shape[1], vx.shape[2]
     w_yaw, max_yaw = k[K_W_YAW], k[K_MAX_YAW]
     for v in range(n_uavs):
+        g = group[v]
         for i in range(1, int(uav[U_USED, v]) + 1):
             at = 2 * i  # the vertex of P_i
             for c in range(n):
                 ix, iy = vx[at, v, c] - vx[at - 2, v, c], vy[at, v, c] - vy[at - 2, v, c]
                 ox, oy = vx[at + 2, v, c] - vx[at, v, c], vy[at + 2, v, c] - vy[at, v, c]
                 turn = atan2(abs(ix * oy - iy * ox), ix * ox + iy * oy)
-                rows[R_YAW_COST, c] += w_yaw * turn
-                rows[R_YAW, c] += max(turn - max_yaw, ZERO)
-                rows[R_MAX_YAW, c] = max(rows[R_MAX_YAW, c], turn)
+                rows[R_YAW_COST, g, c] += w_yaw * turn
+                rows[R_YAW, g, c] += max(turn - max_yaw, ZERO)
+                rows[R_MAX_YAW, g, c] = max(rows[R_MAX_YAW, g, c], turn)
 
 
 # -- eq. 2, 11: segment lengths --------------------------------------------------------------
 @numba.njit(cache=True, error_model="numpy")
 def segment_term(
     vx: FloatArray, vy: FloatArray, dur: FloatArray, uav: FloatArray, k: FloatArray,
-    rows: FloatArray,
+    group: np.ndarray, rows: FloatArray,
 ) -> None:  # fmt: skip
     """S_i = |P_i-1 P_i| for the segments in use, >= S_min where the UAV has waypoints
     (decision 8 exempts a lone O -> T); the length cost counts each segment as flown (its arc
@@ -433,26 +443,28 @@ def segment_term(
     n_uavs, n = dur.shape[1], dur.shape[2]
     w_len, s_min, speed = k[K_W_LENGTH], k[K_MIN_SEGMENT], k[K_SPEED]
     for v in range(n_uavs):
+        g = group[v]
         used = int(uav[U_USED, v])
         for i in range(used + 1):
             start, end = 2 * i, 2 * i + 2  # P_i, P_i+1 (T after the last in use)
             for c in range(n):
-                rows[R_LENGTH_COST, c] += w_len * (dur[start, v, c] + dur[start + 1, v, c]) * speed
+                flown = dur[start, v, c] + dur[start + 1, v, c]
+                rows[R_LENGTH_COST, g, c] += w_len * flown * speed
             if used == 0:
                 continue
             for c in range(n):
                 dx = vx[end, v, c] - vx[start, v, c]
                 dy = vy[end, v, c] - vy[start, v, c]
                 chord = np.sqrt(dx * dx + dy * dy)
-                rows[R_SEGMENT, c] += max(s_min - chord, ZERO)
-                rows[R_MIN_SEGMENT, c] = min(rows[R_MIN_SEGMENT, c], chord)
+                rows[R_SEGMENT, g, c] += max(s_min - chord, ZERO)
+                rows[R_MIN_SEGMENT, g, c] = min(rows[R_MIN_SEGMENT, g, c], chord)
 
 
 # -- eq. 3: the mission area -------------------------------------------------------------------
 @numba.njit(cache=True, error_model="numpy")
 def boundary_term(
     vx: FloatArray, vy: FloatArray, t0: FloatArray, bulge: FloatArray, judged: FloatArray,
-    uav: FloatArray, k: FloatArray, rows: FloatArray,
+    uav: FloatArray, k: FloatArray, group: np.ndarray, rows: FloatArray,
 ) -> None:  # fmt: skip
     """|x|, |y| <= half width at P_1 .. P_m in use, and on every arc (its chord's ends plus its
     bulge), up to the strike: the box is convex, so the straight pieces between those points
@@ -460,19 +472,21 @@ def boundary_term(
     n_uavs, n = bulge.shape[1], bulge.shape[2]
     half = k[K_HALF_WIDTH]
     for v in range(n_uavs):
+        g = group[v]
         for leg in range(int(uav[U_USED, v]) + 1):
             for at in (2 * leg, 2 * leg + 1):  # the arc's start (P_leg, or O) and its end A
                 for c in range(n):
                     pad = bulge[leg, v, c] if t0[at, v, c] < judged[v, c] else -BIG
                     ax, ay = abs(vx[at, v, c]) + pad, abs(vy[at, v, c]) + pad
-                    rows[R_BOUNDARY, c] += max(ax - half, ZERO) + max(ay - half, ZERO)
-                    rows[R_MAX_COORDINATE, c] = max(rows[R_MAX_COORDINATE, c], ax, ay)
+                    rows[R_BOUNDARY, g, c] += max(ax - half, ZERO) + max(ay - half, ZERO)
+                    rows[R_MAX_COORDINATE, g, c] = max(rows[R_MAX_COORDINATE, g, c], ax, ay)
 
 
 @numba.njit(cache=True, error_model="numpy")
-def sweep_margin(sweep: FloatArray, rows: FloatArray) -> None:
+def sweep_margin(sweep: FloatArray, group: np.ndarray, rows: FloatArray) -> None:
     legs, n_uavs, n = sweep.shape
     for leg in range(legs):
         for v in range(n_uavs):
+            g = group[v]
             for c in range(n):
-                rows[R_MAX_SWEEP, c] = max(rows[R_MAX_SWEEP, c], sweep[leg, v, c])
+                rows[R_MAX_SWEEP, g, c] = max(rows[R_MAX_SWEEP, g, c], sweep[leg, v, c])

@@ -86,7 +86,10 @@ def test_structure(doc: dict[str, Any]) -> None:
         for kind in ("step", "minimize"):
             run = doc["own"][variant][kind]
             assert {"median_ms", "p95_ms", "feasible_fraction", "median_cost"} <= set(run)
-            assert run["evaluations"] == budget
+        assert doc["own"][variant]["minimize"]["evaluations"] == budget
+        # The production step searches the paper's four UAVs apart at t = 0 (each its own
+        # subproblem, 19.6 km and more from the others), within the same per-dimension budget.
+        assert 0 < doc["own"][variant]["step"]["evaluations"] <= 4 * budget
     runs = doc["peers"]["runs"]
     assert set(runs) == {
         "niapy_fa_n10",
@@ -100,7 +103,10 @@ def test_structure(doc: dict[str, Any]) -> None:
         assert run["out_of_bounds_points"] == 0, name
         assert run["time_ratio_vs_own_ifa"] > 0, name
     assert doc["best_known"]["method"]
-    assert [r["n_uavs"] for r in doc["nvn"]] == [4, 8]
+    assert [(r["n_uavs"], r["planner"]) for r in doc["nvn"]] == [
+        (4, "joint"), (4, "decomposed"), (8, "joint"), (8, "decomposed")
+    ]
+    assert [r["subproblems"] for r in doc["nvn"][:2]] == [1, 4]
 
 
 def test_numbers_finite(doc: dict[str, Any]) -> None:

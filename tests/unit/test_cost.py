@@ -480,8 +480,12 @@ def reference(p: HorizonProblem, offsets: np.ndarray) -> dict[str, float]:
                     near = min(near, _window(va, da, ta, i, fv, fd, ft, j, lo, hi) - ba(i))
             out["separation"] += max(lim.min_separation_km - near, 0.0)
             out["min_separation_km"] = min(out["min_separation_km"], near)
+    reach = lim.min_separation_km + 2.0 * speed * p.lookahead_s
     for a in range(p.n_uavs):
         for b in range(a + 1, p.n_uavs):
+            apart = math.dist(p.frame.origin[a], p.frame.origin[b])
+            if p.separation == "time_sync" and apart > reach:
+                continue  # eq. 13 spreads only the pairs that can meet within the look-ahead
             for i in range(1, min(int(used[a]), int(used[b])) + 1):
                 dd = max(math.dist(pts[a, i], pts[b, i]), 1e-9)
                 out["separation_cost"] += 2 * w_sep * lim.min_separation_km / dd
@@ -546,7 +550,7 @@ def test_every_term_equals_the_plain_loop_reference(precision, separation):
     assert not p.frame.active.all() and p.pairs[0].size > 0 and p.fixed_pairs[0].size > 0
     offsets = rng.uniform(-6, 6, size=(25, 4, 4))
     offsets[:5] *= 0.05  # nearly straight
-    rows = model_of(p).rows(offsets).astype(float).copy()
+    rows = model_of(p).rows(offsets).astype(float)[:, 0].copy()  # one subproblem
     from planner_service.planning.terms import ROW
 
     # float64: atan2 is a polynomial good to 1.2e-7 rad per turn (flight.atan2).
