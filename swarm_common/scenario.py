@@ -113,6 +113,9 @@ class PlannerParams:
     # the best plans found by then are taken (``cut short`` in the log and in status). Offline
     # runs (simulate, replay, benchmarks) plan to the full budget, reproducibly.
     deadline_fraction: float = 0.5
+    # Threads the cost's kernel runs on: 2 evaluates the two halves of each population at once
+    # (planning/cost.py CostModel.rows), the same results on two cores.
+    threads: int = 2
     precision: str = "float32"  # of the cost's hot path; float64 for reference runs
     # Who hunts whom (planning/assignment.py): "fixed", each UAV its named target for good (the
     # paper), or "auto", assigned from the snapshot to minimise the latest intercept, then their
@@ -330,6 +333,7 @@ def _read_planner(f: Fields) -> PlannerParams:
         deadline_fraction=f.number(
             "deadline_fraction", d.deadline_fraction, lo=0.0, lo_open=True, hi=1.0
         ),
+        threads=f.integer("threads", d.threads, lo=1, hi=2),
         precision=f.string("precision", d.precision, choices=PRECISIONS),
     )
     f.reject_unknown()

@@ -22,6 +22,7 @@ share the problem's scratch buffers (a problem belongs to one planning cycle on 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from concurrent.futures import Executor
 from dataclasses import dataclass
 
 import numba
@@ -72,6 +73,8 @@ __all__ = [
 
 TINY = 1e-9
 BIG = float(flight.BIG)
+MIN_HALF_POPULATION = 16
+"""Below this many candidates a half, a second thread costs more than it saves."""
 
 
 @dataclass(frozen=True)
@@ -142,7 +145,7 @@ class PlanBreakdown:
         return name.name, self.violations[name.name]
 
 
-@numba.njit(cache=True, error_model="numpy")
+@numba.njit(cache=True, error_model="numpy", nogil=True)
 def evaluate_rows(
     y: FloatArray,
     uav: FloatArray,
@@ -223,10 +226,11 @@ class CostModel:
         self.same_index = p.separation == "same_index"
         self.group = np.ascontiguousarray(p.group, dtype=np.int64)
         self.n_groups = int(self.group.max()) + 1 if self.group.size else 1
-        self._scratch: dict[int, tuple[tuple[FloatArray, ...], FloatArray]] = {}
+        self._scratch: dict[tuple[int, int], tuple[tuple[FloatArray, ...], FloatArray]] = {}
 
-    def scratch(self, n: int) -> tuple[tuple[FloatArray, ...], FloatArray]:
-        if n not in self._scratch:
+    def scratch(self, n: int, slot: int = 0) -> tuple[tuple[FloatArray, ...], FloatArray]:
+        """Buffers for a population of n, one set per thread ``slot``."""
+        if (n, slot) not in self._scratch:
             m, n_uavs, dt = self.p.frame.m, self.p.n_uavs, self.dtype
             steps = int(self.p.escape_s)
             q, s = flight.vertex_count(m), flight.piece_count(m)
@@ -247,14 +251,26 @@ class CostModel:
                 *(np.zeros((steps, n_uavs, n), dt) for _ in range(3)),  # the escape samples
                 np.zeros((flight.LEG_ROWS, n), dt),  # fly's per-leg results
             )
-            self._scratch[n] = (buffers, np.zeros((N_ROWS, self.n_groups, n), dt))
-        return self._scratch[n]
+            self._scratch[(n, slot)] = (buffers, np.zeros((N_ROWS, self.n_groups, n), dt))
+        return self._scratch[(n, slot)]
 
-    def rows(self, offsets: FloatArray) -> FloatArray:
-        """``evaluate_rows`` for offsets (n, N, m) km; the rows (N_ROWS, G, n) are scratch."""
+    def rows(self, offsets: FloatArray, pool: Executor | None = None) -> FloatArray:
+        """``evaluate_rows`` for offsets (n, N, m) km: the rows (N_ROWS, G, n), scratch.
+
+        With a ``pool``, the population's two halves are evaluated at once, one on a pool
+        thread (the kernel releases the GIL): the same rows, on two cores."""
         offsets = np.asarray(offsets)
+        n = offsets.shape[0]
+        if pool is None or n < 2 * MIN_HALF_POPULATION:
+            return self._rows(offsets, 0)
+        half = n // 2
+        first = pool.submit(self._rows, offsets[:half], 1)
+        second = self._rows(offsets[half:], 0)
+        return np.concatenate([first.result(), second], axis=2)
+
+    def _rows(self, offsets: FloatArray, slot: int) -> FloatArray:
         y = np.ascontiguousarray(offsets.transpose(2, 1, 0), dtype=self.dtype)
-        buffers, rows = self.scratch(offsets.shape[0])
+        buffers, rows = self.scratch(offsets.shape[0], slot)
         evaluate_rows(
             y, self.uav, self.stations, self.disc, self.pairs, self.fixed_pairs,
             self.fixed_lines, self.spacing_pairs, self.k, self.same_index, self.group, buffers,
@@ -341,9 +357,12 @@ def evaluate(problem: HorizonProblem, offsets: FloatArray) -> Evaluation:
     return Evaluation(rows[R_COST].sum(axis=0), rows[R_TIER : R_TIER + N_TIERS].sum(axis=1))
 
 
-def evaluate_groups(problem: HorizonProblem, offsets: FloatArray) -> Evaluation:
-    """As ``evaluate``, per subproblem: cost (G, n), violation (N_TIERS, G, n)."""
-    rows = model_of(problem).rows(offsets)
+def evaluate_groups(
+    problem: HorizonProblem, offsets: FloatArray, pool: Executor | None = None
+) -> Evaluation:
+    """As ``evaluate``, per subproblem: cost (G, n), violation (N_TIERS, G, n); ``pool``: on
+    two threads (``CostModel.rows``)."""
+    rows = model_of(problem).rows(offsets, pool)
     return Evaluation(rows[R_COST].copy(), rows[R_TIER : R_TIER + N_TIERS].copy())
 
 

@@ -17,6 +17,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -388,6 +389,8 @@ class RhcPlanner:
                     iterations=POLISH_ITERATIONS)
         )  # fmt: skip
         self.rng = np.random.default_rng(seed)
+        # The kernel's second thread (cost.CostModel.rows); None: one thread.
+        self.pool = ThreadPoolExecutor(1, "cost") if params.threads > 1 else None
         # (id, holding) -> the path last planned for it: the next cycle's warm start.
         self.warm_start: dict[tuple[str, bool], FloatArray] = {}
         self.assigner = (
@@ -494,7 +497,7 @@ class RhcPlanner:
 
         def objective(x: FloatArray) -> tuple[FloatArray, FloatArray]:
             offsets = x.transpose(1, 0, 2).reshape(x.shape[1], len(union), m)
-            ev = evaluate_groups(joint, offsets)
+            ev = evaluate_groups(joint, offsets, self.pool)
             return ev.cost, ev.violation
 
         split = [None if seeds is None else seeds[:, i * dim : (i + 1) * dim]

@@ -9,6 +9,7 @@ from collections.abc import AsyncIterator, Iterator
 from contextlib import asynccontextmanager
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -36,16 +37,21 @@ async def sitl_and_daemon(
     speed: float = 4.0,
     extra_outs: int = 0,
     records: RecordsConfig | None = None,
+    params: dict[str, Any] | None = None,
 ) -> AsyncIterator[tuple[SitlProcess, Service, list[int], asyncio.Event]]:
     """The sim sending to the daemon's port (and to ``extra_outs`` more ports); the daemon
     started, planning in a task until the yielded event is set. Everything is stopped on exit.
-    ``records``: the daemon keeps flight records so."""
+    ``records``: the daemon keeps flight records so; ``params``: planner settings changed."""
     scenario = load_scenario(PAPER)
     ports = [free_udp_port() for _ in range(1 + extra_outs)]
     config = config_for(
         scenario, ports[0], work / "control.sock", speed=speed, profile=profile, seed=1
     )
     config = replace(config, records=records)
+    if params:
+        planner = config.planner
+        config = replace(config, planner=replace(planner, params=replace(planner.params,
+                                                                         **params)))  # fmt: skip
     # The daemon first (its planner processes take seconds to start), then the vehicles.
     service = Service(config)
     await service.start()

@@ -269,3 +269,20 @@ def test_replay_names_a_snapshot_that_differs(recording: Path, tmp_path: Path) -
     spoiled_from = run.cycles[10].cycle
     assert all(c.snapshot.same for c in result.cycles if c.cycle <= spoiled_from)
     assert not next(c for c in result.cycles if c.cycle == first).snapshot.same
+
+
+async def test_replay_reproduces_cycles_cut_short_by_the_deadline(short_dir: Path) -> None:
+    """A run whose searches the planning deadline stops part-way (5 ms of a cycle's search at
+    speed 4): the planner log keeps how far each search ran, and the replay, running each as far,
+    uploads the same missions."""
+    records = RecordsConfig(short_dir / "records")
+    cut = {"deadline_fraction": 0.02}
+    async with sitl_and_daemon(short_dir, records=records, params=cut) as (_, service, _, stop):
+        deadline = time.monotonic() + 90.0
+        while service.cycle_count < 12 and time.monotonic() < deadline:
+            await asyncio.sleep(0.05)
+        stop.set()
+        assert service.cut_short_cycles >= 10
+    result = replay_file(_tlogs(records.dir)[0])
+    assert result.matched, result.text()
+    assert result.uploads_compared > 0

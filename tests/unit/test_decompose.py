@@ -134,3 +134,18 @@ def test_a_cycle_cut_short_plans_every_uav_and_replays_from_its_counts(paper):
     full = planner(paper, area, seed=4).step(layout.snapshot)
     assert not full.cut_short and full.result is not None and cut.result is not None
     assert full.result.evaluations > cut.result.evaluations
+
+
+def test_two_kernel_threads_give_the_same_rows_bit_for_bit(paper):
+    from concurrent.futures import ThreadPoolExecutor
+
+    p = posed(paper, tiled_layout(16, paper))
+    x = np.random.default_rng(5).uniform(-8.0, 8.0, size=(100, p.n_uavs, p.frame.m))
+    one = evaluate_groups(p, x)
+    with ThreadPoolExecutor(1) as pool:
+        two = evaluate_groups(p, x, pool)
+    np.testing.assert_array_equal(two.cost, one.cost)
+    np.testing.assert_array_equal(two.violation, one.violation)
+    snap = tiled_layout(16, paper).snapshot
+    same = planner(paper, 40.0, threads=1).step(snap)
+    assert planner(paper, 40.0, threads=2).step(snap).plans == same.plans
