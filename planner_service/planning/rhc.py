@@ -636,19 +636,22 @@ class RhcPlanner:
     def _seeds(
         self, problem: HorizonProblem, planned: list[OwnState], holding: frozenset[str]
     ) -> FloatArray | None:
-        """Warm start (decision 11): last cycle's plans re-projected, the arcs from the heading
-        to T, the turns spread evenly over the waypoints, the paths each vehicle flies by
-        turning straight for its T, and the straight paths."""
+        """Warm start (decision 11): last cycle's plans re-projected (a UAV without one: the
+        path it flies by turning straight for its T), the arcs from the heading to T, the turns
+        spread evenly over the waypoints, those turn-first paths, and the straight paths."""
         if not self.params.warm_start:
             return None
         frame = problem.frame
-        seeds = [_tangent_arc(problem), _spread_turn(problem), _turn_first(problem),
+        turn_first = _turn_first(problem)
+        seeds = [_tangent_arc(problem), _spread_turn(problem), turn_first,
                  np.zeros(frame.n_uavs * frame.m)]  # fmt: skip
         previous = [self.warm_start.get((u.id, u.id in holding)) for u in planned]
-        if all(p is not None for p in previous):
-            seeds.insert(0, np.concatenate(
-                [frame.project_path(v, p) for v, p in enumerate(previous) if p is not None]
-            ))  # fmt: skip
+        if any(p is not None for p in previous):
+            fallback = turn_first.reshape(frame.n_uavs, frame.m)
+            seeds.insert(0, np.concatenate([
+                fallback[v] if p is None else frame.project_path(v, p)
+                for v, p in enumerate(previous)
+            ]))  # fmt: skip
         return np.stack(seeds)
 
 
