@@ -15,10 +15,12 @@ dimensions instead of D = N m, with its own ranking, so one UAV's unavoidable th
 decides the selection of every other UAV's offsets.
 
 Budget. Table 2's budget (n fireflies, t_max iterations) is the paper's for its 4 UAVs, D = 16.
-A component of dimension D_g gets n_g = n s and t_max,g = t_max s with s = sqrt(D_g / 16): the
-evaluations n_g t_max,g grow as D_g, the same number per dimension as the paper's, and never
-fewer than ``MIN_POPULATION`` fireflies or ``MIN_ITERATIONS`` iterations (nor than the budget
-itself, where that is smaller).
+A component of dimension D_g gets n_g = n s fireflies with s = sqrt(D_g / 16), never fewer than
+``MIN_POPULATION`` (nor than n), and t_max,g = t_max max(s, 1) iterations: a larger component
+gets both (its evaluations grow as D_g, the paper's number per dimension), a smaller one keeps
+the paper's iterations, which cost little more once components are searched side by side and
+which the turn limit needs (at t_max s the paper's 20 seeds had 15 turn-infeasible plans, 6 of
+them with a feasible plan a 10x search finds, against 10 and 4 with the joint search).
 """
 
 from __future__ import annotations
@@ -36,7 +38,6 @@ from planner_service.planning.problem import Discs, HorizonProblem
 REFERENCE_UAVS = 4
 """The paper's swarm (Table 1): the size Table 2's budget was set for."""
 MIN_POPULATION = 20
-MIN_ITERATIONS = 30
 
 
 def interaction_groups(problem: HorizonProblem) -> tuple[np.ndarray, ...]:
@@ -84,7 +85,7 @@ def group_settings(settings: FireflySettings, dimension: int, m: int) -> Firefly
     return replace(
         settings,
         population=max(min(MIN_POPULATION, n), round(n * scale)),
-        iterations=max(min(MIN_ITERATIONS, t_max), round(t_max * scale)),
+        iterations=round(t_max * max(scale, 1.0)),
     )
 
 

@@ -83,7 +83,7 @@ def test_budget_grows_with_the_dimension():
     base = FireflySettings(population=100, iterations=100)
     assert group_settings(base, 16, 4) == base  # the paper's 4 UAVs: Table 2's budget
     one, eight = group_settings(base, 4, 4), group_settings(base, 32, 4)
-    assert (one.population, one.iterations) == (50, 50)
+    assert (one.population, one.iterations) == (50, 100)
     assert eight.population * (eight.iterations + 1) > 2 * base.population * base.iterations
     tiny = FireflySettings(population=10, iterations=5)
     assert group_settings(tiny, 4, 4).population <= 10  # floors never exceed the budget
