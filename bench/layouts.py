@@ -95,3 +95,79 @@ def tiled_layout(
             )
     snap = Snapshot(0.0, tuple(own), tuple(enemies))
     return Layout(f"tiled-{n_uavs}v{n_uavs}", snap, half, tiles, side)
+
+
+def tiled_scenario(
+    n_uavs: int,
+    template: Scenario,
+    planner: dict[str, object] | None = None,
+    corner_km: float = 9.0,
+    rules: dict[str, float] | None = None,
+) -> dict[str, object]:
+    """``tiled_layout`` as a scenario document (the YAML ``load_scenario`` reads), for the SITL
+    and the daemon: own UAVs get sysids 1..N, enemies 101..100 + N (so N <= 100 keeps both
+    below the daemon's 245 and within 255), ICAO addresses 0xE0A001.., callsigns of at most the
+    8 characters ADSB_VEHICLE carries. ``planner`` and ``rules``: keys of those sections to
+    override (e.g. a smaller population and iteration budget). The turn rate is written out,
+    so that a looser ``max_yaw_deg`` does not make the aircraft turn faster."""
+    if n_uavs > 100:
+        raise ValueError(f"at most 100 UAVs a side fit the sysid plan, got {n_uavs}")
+    layout = tiled_layout(n_uavs, template, corner_km)
+    own = [
+        {
+            "id": o.id,
+            "sysid": i + 1,
+            "x_km": round(o.x_km, 6),
+            "y_km": round(o.y_km, 6),
+            "heading_deg": round(math.degrees(o.heading_rad), 6),
+            "target": o.target,
+        }
+        for i, o in enumerate(layout.snapshot.own)
+    ]
+    enemies = [
+        {
+            "id": e.id,
+            "sysid": 101 + i,
+            "icao": 0xE0A001 + i,
+            "callsign": f"E{i // UAVS_PER_TILE}-{i % UAVS_PER_TILE}",
+            "x_km": round(e.x_km, 6),
+            "y_km": round(e.y_km, 6),
+            "heading_deg": round(math.degrees(math.atan2(e.vy_kmps, e.vx_kmps)), 6),
+        }
+        for i, e in enumerate(layout.snapshot.enemies)
+    ]
+    p = template.planner
+    section: dict[str, object] = {
+        "algorithm": p.algorithm,
+        "waypoints": p.waypoints,
+        "dt_s": p.dt_s,
+        "population": p.population,
+        "iterations": p.iterations,
+        **(planner or {}),
+    }
+    r, o = template.rules, template.origin
+    return {
+        "name": f"{layout.name}",
+        "area_half_width_km": layout.area_half_width_km,
+        "speed_mps": template.speed_mps,
+        "altitude_m": template.altitude_m,
+        "max_time_s": template.max_time_s,
+        "turn_rate_dps": template.turn_rate_dps,
+        "origin": {"lat_deg": o.lat_deg, "lon_deg": o.lon_deg, "alt_m": o.alt_m},
+        "rules": {
+            "max_yaw_deg": r.max_yaw_deg,
+            "min_segment_km": r.min_segment_km,
+            "threat_radius_km": r.threat_radius_km,
+            "enemy_missile_range_km": r.enemy_missile_range_km,
+            "strike_range_km": r.strike_range_km,
+            "min_separation_km": r.min_separation_km,
+            **(rules or {}),
+        },
+        "enemy_patrol": {
+            "speed_mps": template.enemy_speed_mps,
+            "course_change_s": template.course_change_s,
+        },
+        "own": own,
+        "enemies": enemies,
+        "planner": section,
+    }

@@ -60,6 +60,9 @@ log = logging.getLogger("planner-service")
 UINT16_MAX_TOTAL = 65535  # MISSION_CURRENT.total "unknown" when the extension is absent
 KEPT_CYCLES = 20
 LOOP_PROBE_S = 0.005
+LOOP_BLOCK_LIMIT_MS = 20.0
+"""A wake-up later than this is counted: the longest the loop may hold the link unread (issue 13:
+at 64 v 64 the SITL's burst of one tick fills a default receive buffer in about 0.1 s)."""
 WAIT_LOG_EVERY_S = 5.0
 UPLOAD_WAIT_MARGIN_S = 0.01
 """A cycle stops waiting for its uploads this long before Δt ends; they go on in the background."""
@@ -88,6 +91,13 @@ class CycleMetrics:
     coasting: tuple[str, ...]  # enemies silent beyond enemy_fresh_s, flown on
     lost: tuple[str, ...]  # enemies silent beyond enemy_coast_s, held as no-go regions
     operator: tuple[str, ...]  # UAVs the operator holds in another mode: not commanded
+    # Added for large swarms (issue 13); defaults so that older planner logs still read.
+    bytes_received: int = 0  # everything the link received during the cycle
+    cycle_ms: float = 0.0  # snapshot taken -> uploads done or given up for this Δt
+    upload_latency_ms: float | None = None  # the slowest accepted upload, submit -> MISSION_ACK
+    # Since the previous cycle's metrics, so that nothing between cycles goes uncounted:
+    loop_max_block_ms: float = 0.0  # the event loop's worst block
+    receive_overruns: int = 0  # datagrams the kernel dropped: the daemon did not read in time
 
 
 @dataclass(frozen=True)
@@ -107,10 +117,13 @@ CycleObserver = Callable[[CycleRecord], None]
 
 @dataclass
 class LoopProbe:
-    """How late the event loop wakes a 5 ms sleeper: the loop's worst blocking."""
+    """How late the event loop wakes a 5 ms sleeper: the loop's worst blocking, over the whole
+    run, since the last ``take_window``, and how often it exceeded LOOP_BLOCK_LIMIT_MS."""
 
     max_block_ms: float = 0.0
     samples: int = 0
+    over_limit: int = 0
+    window_max_ms: float = 0.0
 
     async def run(self) -> None:
         loop = asyncio.get_running_loop()
@@ -120,6 +133,14 @@ class LoopProbe:
             late = (loop.time() - before - LOOP_PROBE_S) * 1000.0
             self.samples += 1
             self.max_block_ms = max(self.max_block_ms, late)
+            self.window_max_ms = max(self.window_max_ms, late)
+            if late > LOOP_BLOCK_LIMIT_MS:
+                self.over_limit += 1
+
+    def take_window(self) -> float:
+        """The worst block since the previous call, and a new window from now."""
+        worst, self.window_max_ms = self.window_max_ms, 0.0
+        return worst
 
 
 @dataclass
@@ -183,6 +204,7 @@ class Service:
         self._own_by_ids = {(u.sysid, u.compid): u.id for u in c.own}
         self.mission_current: dict[str, tuple[int, int]] = {}  # id -> (seq, total) last heard
         self.recorder: Recorder | None = None  # flight records (config.records)
+        self._overruns_seen = 0  # the kernel's drop count at the previous cycle's metrics
 
     # --- lifecycle ------------------------------------------------------------------------
 
@@ -432,7 +454,9 @@ class Service:
     async def _cycle(self, k: int, deadline: float) -> None:
         loop = asyncio.get_running_loop()
         self.watchdog.arm(time.monotonic())  # from the first cycle on, progress is owed
+        began = loop.time()
         bytes_before = self.link.bytes_sent()
+        received_before = self.link.bytes_received()
         started_unix = time.time()
         snap = self.take_snapshot()
         report = self._report
@@ -468,6 +492,9 @@ class Service:
         upload_ms = (time.perf_counter() - t_up) * 1000.0 if accepted else None
         if accepted and len(accepted) == len(jobs):
             upload_ms = max(o.upload_ms for o in accepted)
+        latency_ms = max((o.latency_ms for o in accepted), default=None)
+        overruns = self.link.receive_overruns()
+        new_overruns, self._overruns_seen = overruns - self._overruns_seen, overruns
         r = plan.result
         metrics = CycleMetrics(
             cycle=k,
@@ -491,6 +518,11 @@ class Service:
             coasting=report.coasting_enemies,
             lost=report.lost_enemies,
             operator=tuple(f"{u}:{m}" for u, m in report.operator),
+            bytes_received=self.link.bytes_received() - received_before,
+            cycle_ms=round((loop.time() - began) * 1000.0, 1),
+            upload_latency_ms=None if latency_ms is None else round(latency_ms, 2),
+            loop_max_block_ms=round(self.probe.take_window(), 2),
+            receive_overruns=new_overruns,
         )
         self.cycles.append(metrics)
         self.cycle_count += 1
@@ -534,6 +566,7 @@ class Service:
 
     def status(self) -> dict[str, Any]:
         now = time.monotonic()
+        overruns = self.link.receive_overruns()
         return {
             "identity": asdict(self.config.identity),
             "uptime_s": round(now - self._started, 1),
@@ -544,6 +577,9 @@ class Service:
             "overruns": self.overruns,
             "infeasible_cycles": self.infeasible_cycles,
             "loop_max_block_ms": round(self.probe.max_block_ms, 2),
+            "loop_blocks_over_limit": self.probe.over_limit,  # wakes > LOOP_BLOCK_LIMIT_MS late
+            "loop_block_limit_ms": LOOP_BLOCK_LIMIT_MS,
+            "receive_overruns": overruns,  # datagrams dropped unread (a full receive buffer)
             "signing": None
             if self.config.signing is None
             else {"require": self.config.signing.require},

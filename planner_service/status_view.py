@@ -13,7 +13,9 @@ def status_text(s: dict[str, Any]) -> str:
         f"planner-service {ident['sysid']}/{ident['compid']}, up {s['uptime_s']:.0f} s, "
         f"Δt {s['dt_s']:g} s (time scale {s['time_scale']:g}), {s['autopilot_flavour']}, "
         f"{s['cycles_run']} cycles, {s['overruns']} overruns, "
-        f"loop max block {s['loop_max_block_ms']:.1f} ms",
+        f"loop max block {s['loop_max_block_ms']:.1f} ms "
+        f"({s.get('loop_blocks_over_limit', 0)} over {s.get('loop_block_limit_ms', 20.0):g} ms), "
+        f"{s.get('receive_overruns', 0)} datagrams dropped unread",
         "signing: "
         + (
             "off"
@@ -25,8 +27,10 @@ def status_text(s: dict[str, Any]) -> str:
     for link in s["links"]:
         lines.append(
             f"  {link['url']} (port {link['local_port']}): in {link['messages_in']} msgs, "
-            f"{link['malformed']} malformed; out {link['datagrams_out']} datagrams, "
-            f"{link['bytes_out']} bytes"
+            f"{link.get('bytes_in', 0)} bytes, {link['malformed']} malformed, "
+            f"{link.get('receive_overruns', 0)} dropped unread (buffer "
+            f"{link.get('receive_buffer', 0) // 1024} kB); out {link['datagrams_out']} "
+            f"datagrams, {link['bytes_out']} bytes"
         )
         sig = link.get("signing")
         if sig is not None:

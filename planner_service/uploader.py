@@ -57,8 +57,9 @@ class UploadOutcome:
     uav_id: str
     status: str  # accepted | rejected | timeout | superseded | error
     detail: str = ""
-    upload_ms: float = 0.0
+    upload_ms: float = 0.0  # the transfer itself, MISSION_COUNT -> MISSION_ACK
     retries: int = 0
+    latency_ms: float = 0.0  # from the submit (queue wait included) to MISSION_ACK
 
 
 @dataclass
@@ -82,6 +83,7 @@ class UploadJob:
     first_seq: int
     planned_at_unix: float
     done: asyncio.Future[UploadOutcome]
+    submitted: float = field(default_factory=time.monotonic)
 
 
 @dataclass
@@ -180,6 +182,7 @@ class VehicleUploader:
             return self._failed(job, "timeout", str(exc))
         except MissionError as exc:
             return self._failed(job, "error", str(exc))
+        acked = time.monotonic()
         self.counters.accepted += 1
         self.counters.retries += report.retries
         current_set = True
@@ -194,7 +197,10 @@ class VehicleUploader:
             uid, self.uav.sysid, job.cycle, job.items, job.waypoints, job.planned_at_unix,
             time.time(), report.result_name, current_set, report.opaque_id,
         )  # fmt: skip
-        return UploadOutcome(uid, "accepted", report.result_name, report.elapsed_ms, report.retries)
+        return UploadOutcome(
+            uid, "accepted", report.result_name, report.elapsed_ms, report.retries,
+            (acked - job.submitted) * 1000.0,
+        )  # fmt: skip
 
     def _failed(self, job: UploadJob, status: str, detail: str) -> UploadOutcome:
         if status == "timeout":

@@ -20,6 +20,11 @@ one ``yaw`` violation when a turn between consecutive mission items exceeds ``ma
 a leg between items is shorter than ``min_segment_km``. The first leg, from wherever the vehicle
 was when the plan was made, and the turn at the first item are not in the mission: the planner
 judges those. A mission of one item (decision 8's lone O -> T) has neither.
+
+The pairwise checks (missile range, threat radius, separation) run on numpy distance matrices and
+call ``_flag`` only for the pairs that are violated now or have an episode open, in the order the
+pairs were always checked (UAV by UAV, then enemy; separation pair by pair): at 64 v 64 the
+Python loop over every pair took about 20 ms of every 0.1 s tick of the SITL.
 """
 
 from __future__ import annotations
@@ -28,6 +33,8 @@ import math
 from collections import deque
 from dataclasses import dataclass, field
 from itertools import pairwise
+
+import numpy as np
 
 from sim.world import TICK_S, Aircraft, Event, OwnUav, World, wrap_pi
 
@@ -103,6 +110,8 @@ class Referee:
         self.max_turn_deg = 0.0
         window = max(1, round(s.rules.min_segment_km * 1000.0 / s.speed_mps / TICK_S))
         self._headings = {u.id: deque([u.heading_rad], maxlen=window + 1) for u in world.own}
+        # The last ``window`` heading changes, each wrapped once when it comes in.
+        self._turns: dict[str, deque[float]] = {u.id: deque(maxlen=window) for u in world.own}
 
     @property
     def ended(self) -> bool:
@@ -129,12 +138,13 @@ class Referee:
                     self.strike_time[uav.id] = round(t, 3)
                 self.struck_by[target.id] = uav.id
                 events.append(Event(t, "strike", uav.id, {"target": target.id}))
-        for uav in flying:
-            for enemy in w.enemies:
-                if enemy.alive and uav.distance_to(enemy) <= self.rules.enemy_missile_range_km:
-                    self.lost.append(uav.id)
-                    events.append(Event(t, "lost", uav.id, {"by": enemy.id}))
-                    break
+        if flying and w.enemies:
+            alive = np.array([e.alive for e in w.enemies])
+            hit = (_distances(flying, w.enemies) <= self.rules.enemy_missile_range_km) & alive
+            for i in np.flatnonzero(hit.any(axis=1)):
+                uav, enemy = flying[i], w.enemies[int(np.argmax(hit[i]))]  # the first in range
+                self.lost.append(uav.id)
+                events.append(Event(t, "lost", uav.id, {"by": enemy.id}))
         self._check_constraints()
         if self.lost:
             self._end("lost", t, events)
@@ -210,27 +220,60 @@ class Referee:
         w, r = self.world, self.rules
         half = w.scenario.area_half_width_km
         flying = [u for u in w.own if u.alive]
-        for uav in flying:
-            for enemy in w.enemies:
-                if enemy.alive and enemy.id != uav.target and (uav.target or not self.auto):
-                    d = uav.distance_to(enemy)
-                    self.min_threat_distance_km = min(self.min_threat_distance_km, d)
-                    self._flag(("threat", uav.id, enemy.id), d < r.threat_radius_km, d)
+        row = {u.id: i for i, u in enumerate(flying)}
+        threat = self._threat_pairs(flying)
+        if threat is not None:
+            d, checked = threat
+            if checked.any():
+                nearest = float(d[checked].min())
+                self.min_threat_distance_km = min(self.min_threat_distance_km, nearest)
+            violated = checked & (d < r.threat_radius_km)
+            col = {e.id: j for j, e in enumerate(w.enemies)}
+            for key in [k for k in self._open if k[0] == "threat"]:  # ended: closed
+                a, b = row.get(key[1]), col.get(key[2])
+                if a is not None and b is not None and checked[a, b] and not violated[a, b]:
+                    self._flag(key, False)
+        for i, uav in enumerate(flying):
+            if threat is not None:
+                for j in np.flatnonzero(violated[i]):
+                    self._flag(("threat", uav.id, w.enemies[j].id), True, float(d[i, j]))
             out = max(abs(uav.x_km), abs(uav.y_km)) - half
             self._flag(("boundary", uav.id), out > 0.0, out)
-            self._headings[uav.id].append(uav.heading_rad)
-            turn = abs(math.degrees(self._unwrapped_window(uav.id)))
+            self._note_heading(uav)
+            turn = abs(math.degrees(sum(self._turns[uav.id])))
             self.max_turn_deg = max(self.max_turn_deg, turn)
-        for i, a in enumerate(flying):
-            for b in flying[i + 1 :]:
-                d = a.distance_to(b)
-                self.min_separation_km = min(self.min_separation_km, d)
-                self._flag(("separation", a.id, b.id), d < r.min_separation_km, d)
+        if len(flying) < 2:
+            return
+        d = _distances(flying, flying)
+        upper = np.triu(np.ones(d.shape, dtype=bool), 1)
+        self.min_separation_km = min(self.min_separation_km, float(d[upper].min()))
+        close = upper & (d < r.min_separation_km)
+        for key in [k for k in self._open if k[0] == "separation"]:
+            a, b = row.get(key[1]), row.get(key[2])
+            if a is not None and b is not None and not close[a, b]:
+                self._flag(key, False)
+        for a, b in np.argwhere(close):  # row-major: the order the pairs were always judged
+            self._flag(("separation", flying[a].id, flying[b].id), True, float(d[a, b]))
 
-    def _unwrapped_window(self, uav_id: str) -> float:
-        """Net heading change over the last S_min of track (turns add up, wiggles cancel)."""
-        hist = list(self._headings[uav_id])
-        return sum(wrap_pi(cur - prev) for prev, cur in pairwise(hist))
+    def _threat_pairs(self, flying: list[OwnUav]) -> tuple[np.ndarray, np.ndarray] | None:
+        """UAV x enemy distances, and which pairs the threat check applies to: a live enemy
+        that is not the UAV's target (under auto, only for a UAV with a named target)."""
+        enemies = self.world.enemies
+        if not flying or not enemies:
+            return None
+        alive = np.array([e.alive for e in enemies])
+        col = {e.id: j for j, e in enumerate(enemies)}
+        target = np.array([col.get(u.target, -1) for u in flying])
+        applies = np.array([bool(u.target) or not self.auto for u in flying])
+        checked = alive[None, :] & (np.arange(len(enemies))[None, :] != target[:, None])
+        return _distances(flying, enemies), checked & applies[:, None]
+
+    def _note_heading(self, uav: OwnUav) -> None:
+        """The net heading change over the last S_min of track (turns add up, wiggles cancel)
+        is the sum of ``_turns``: each change is wrapped once, as it comes in."""
+        hist = self._headings[uav.id]
+        self._turns[uav.id].append(wrap_pi(uav.heading_rad - hist[-1]))
+        hist.append(uav.heading_rad)
 
     def verdict(self) -> Verdict:
         return Verdict(
@@ -247,3 +290,10 @@ class Referee:
             episodes=list(self.episodes),
             plans_judged=self.plans_judged,
         )
+
+
+def _distances(a: list[OwnUav] | list[Aircraft], b: list[OwnUav] | list[Aircraft]) -> np.ndarray:
+    """|a_i - b_j| in km, as ``Aircraft.distance_to`` (hypot of the differences)."""
+    pa = np.array([(x.x_km, x.y_km) for x in a])
+    pb = np.array([(x.x_km, x.y_km) for x in b])
+    return np.hypot(pa[:, None, 0] - pb[None, :, 0], pa[:, None, 1] - pb[None, :, 1])

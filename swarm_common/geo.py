@@ -8,7 +8,11 @@ overhead), which at 8 aircraft and 10 Hz held the SITL below 15x real time and s
 protocol. Heikkinen's closed form (``_ecef_to_geodetic``) takes a few microseconds and agrees
 with pymap3d to 1e-10 deg and 10 micrometres (tests/unit/test_geo.py), so a position survives the
 round trip to well under a millimetre, and any client that converts the reported lat/lon/alt back
-with pymap3d gets the same x/y.
+with pymap3d gets the same x/y. The other steps are pymap3d's formulas written out on floats with
+the origin's terms computed once (``_frame``): on scalars pymap3d spends about 45 us a call in
+numpy overhead and ellipsoid lookups, which at 64 v 64 (1,280 reports a second decoded by the
+daemon, as many encoded by the SITL) was the largest single cost of both (tests/unit/test_geo.py
+holds them to pymap3d's results).
 
 Headings: the paper measures counter-clockwise from +x (east) in radians; MAVLink ``hdg`` and
 ADSB_VEHICLE ``heading`` are clockwise from north in centidegrees (common.xml). The conversion
@@ -17,10 +21,9 @@ ADSB_VEHICLE ``heading`` are clockwise from north in centidegrees (common.xml). 
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
-
-import pymap3d
 
 from swarm_common.scenario import GeoOrigin
 
@@ -53,12 +56,47 @@ _E2 = 1.0 - (_B / _A) ** 2  # first eccentricity squared
 _EP2 = (_A / _B) ** 2 - 1.0  # second eccentricity squared
 
 
-def to_geodetic(p: LocalPoint, origin: GeoOrigin) -> GeoPoint:
-    """Local ENU (km, km, m) -> WGS84."""
-    x, y, z = pymap3d.enu2ecef(
-        p.x_km * 1000.0, p.y_km * 1000.0, p.up_m, origin.lat_deg, origin.lon_deg, origin.alt_m
+@dataclass(frozen=True)
+class _Frame:
+    """An origin's ECEF position and the sines and cosines of its ENU rotation."""
+
+    x0: float
+    y0: float
+    z0: float
+    sin_lat: float
+    cos_lat: float
+    sin_lon: float
+    cos_lon: float
+
+
+def _geodetic_to_ecef(lat_deg: float, lon_deg: float, alt_m: float) -> tuple[float, float, float]:
+    """pymap3d.geodetic2ecef on floats (WGS84)."""
+    lat, lon = math.radians(lat_deg), math.radians(lon_deg)
+    sin_lat, cos_lat = math.sin(lat), math.cos(lat)
+    n = _A**2 / math.sqrt(_A**2 * cos_lat**2 + _B**2 * sin_lat**2)
+    return (
+        (n + alt_m) * cos_lat * math.cos(lon),
+        (n + alt_m) * cos_lat * math.sin(lon),
+        (n * (_B / _A) ** 2 + alt_m) * sin_lat,
     )
-    return _ecef_to_geodetic(float(x), float(y), float(z))
+
+
+@functools.lru_cache(maxsize=16)
+def _frame(origin: GeoOrigin) -> _Frame:
+    lat, lon = math.radians(origin.lat_deg), math.radians(origin.lon_deg)
+    x0, y0, z0 = _geodetic_to_ecef(origin.lat_deg, origin.lon_deg, origin.alt_m)
+    return _Frame(x0, y0, z0, math.sin(lat), math.cos(lat), math.sin(lon), math.cos(lon))
+
+
+def to_geodetic(p: LocalPoint, origin: GeoOrigin) -> GeoPoint:
+    """Local ENU (km, km, m) -> WGS84 (pymap3d.enu2ecef, then Heikkinen)."""
+    f = _frame(origin)
+    e, n, u = p.x_km * 1000.0, p.y_km * 1000.0, p.up_m
+    t = f.cos_lat * u - f.sin_lat * n
+    w = f.sin_lat * u + f.cos_lat * n
+    x = f.x0 + f.cos_lon * t - f.sin_lon * e
+    y = f.y0 + f.sin_lon * t + f.cos_lon * e
+    return _ecef_to_geodetic(x, y, f.z0 + w)
 
 
 def _ecef_to_geodetic(x: float, y: float, z: float) -> GeoPoint:
@@ -87,11 +125,15 @@ def _ecef_to_geodetic(x: float, y: float, z: float) -> GeoPoint:
 
 
 def to_local(g: GeoPoint, origin: GeoOrigin) -> LocalPoint:
-    """WGS84 -> local ENU (km, km, m)."""
-    e, n, u = pymap3d.geodetic2enu(
-        g.lat_deg, g.lon_deg, g.alt_m, origin.lat_deg, origin.lon_deg, origin.alt_m
-    )
-    return LocalPoint(float(e) / 1000.0, float(n) / 1000.0, float(u))
+    """WGS84 -> local ENU (km, km, m) (pymap3d.geodetic2enu on floats)."""
+    f = _frame(origin)
+    x, y, z = _geodetic_to_ecef(g.lat_deg, g.lon_deg, g.alt_m)
+    dx, dy, dz = x - f.x0, y - f.y0, z - f.z0
+    t = f.cos_lon * dx + f.sin_lon * dy
+    e = -f.sin_lon * dx + f.cos_lon * dy
+    u = f.cos_lat * t + f.sin_lat * dz
+    n = -f.sin_lat * t + f.cos_lat * dz
+    return LocalPoint(e / 1000.0, n / 1000.0, u)
 
 
 def height_above_origin(g: GeoPoint, origin: GeoOrigin) -> float:

@@ -25,6 +25,8 @@ from __future__ import annotations
 
 import asyncio
 import logging
+import os
+import socket
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -39,6 +41,11 @@ log = logging.getLogger(__name__)
 
 HEARTBEAT_PERIOD_S = 1.0
 PEER_TIMEOUT_S = 10.0
+RECEIVE_BUFFER_BYTES = 4 << 20
+"""SO_RCVBUF asked for each socket (the kernel caps it at net.core.rmem_max). A 64 v 64 SITL
+sends about 165 datagrams every 0.1 s tick in one burst, and on loopback each small datagram is
+charged about 1 kB of buffer: Linux's default 208 kB holds about one tick, so one busy moment
+of the event loop would cost reports. 4 MB holds a few seconds of that stream."""
 Address = tuple[str, int]
 ByteFilter = Callable[[bytes, Address], bytes | None]
 Listener = Callable[[Message], None]
@@ -49,6 +56,7 @@ PacketTap = Callable[[int, bytes, bool], None]
 @dataclass
 class EndpointStats:
     datagrams_in: int = 0
+    bytes_in: int = 0
     messages_in: int = 0
     malformed: int = 0
     filtered_in: int = 0  # dropped by the inbound hook (injected loss)
@@ -56,6 +64,8 @@ class EndpointStats:
     datagrams_out: int = 0
     bytes_out: int = 0
     send_errors: int = 0
+    receive_buffer: int = 0  # SO_RCVBUF the kernel granted (bytes, its own doubled figure)
+    receive_overruns: int = 0  # datagrams the kernel dropped: the buffer was full (Linux)
 
 
 @dataclass
@@ -83,6 +93,7 @@ class UdpEndpoint(asyncio.DatagramProtocol):
     stats: EndpointStats = field(default_factory=EndpointStats)
     transport: asyncio.DatagramTransport | None = None
     peers: dict[Address, float] = field(default_factory=dict)
+    _inode: int = 0
 
     async def open(self) -> None:
         loop = asyncio.get_running_loop()
@@ -100,8 +111,26 @@ class UdpEndpoint(asyncio.DatagramProtocol):
 
     def connection_made(self, transport: asyncio.BaseTransport) -> None:
         self.transport = cast(asyncio.DatagramTransport, transport)
+        sock = self.transport.get_extra_info("socket")
+        try:
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RECEIVE_BUFFER_BYTES)
+        except OSError as exc:  # not fatal: the default buffer still works at small swarms
+            log.warning("%s: cannot enlarge the receive buffer: %s", self.endpoint, exc)
+        self.stats.receive_buffer = int(sock.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF))
+        self._inode = os.fstat(sock.fileno()).st_ino
+
+    def update_overruns(self) -> int:
+        """The kernel's count of datagrams dropped for this socket because its receive buffer
+        was full (``drops`` in /proc/net/udp{,6}): reports the daemon had no time to read.
+        Read on demand (once a cycle), since the kernel keeps it and asyncio cannot see it."""
+        if self.transport is not None and self._inode:
+            drops = udp_socket_drops(self._inode)
+            if drops is not None:
+                self.stats.receive_overruns = drops
+        return self.stats.receive_overruns
 
     def datagram_received(self, data: bytes, addr: tuple[str | object, ...]) -> None:
+        self.stats.bytes_in += len(data)
         self.on_datagram(self, data, (str(addr[0]), int(str(addr[1]))))
 
     def error_received(self, exc: Exception) -> None:
@@ -253,6 +282,13 @@ class Link:
     def bytes_sent(self) -> int:
         return sum(ep.stats.bytes_out for ep in self.endpoints)
 
+    def bytes_received(self) -> int:
+        return sum(ep.stats.bytes_in for ep in self.endpoints)
+
+    def receive_overruns(self) -> int:
+        """Datagrams the kernel dropped on every endpoint for a full receive buffer, so far."""
+        return sum(ep.update_overruns() for ep in self.endpoints)
+
     async def _heartbeats(self) -> None:
         msg = mavlink2.MAVLink_heartbeat_message(
             self._heartbeat_type, mavlink2.MAV_AUTOPILOT_INVALID, 0, 0, mavlink2.MAV_STATE_ACTIVE, 3
@@ -271,3 +307,23 @@ class Link:
     def close(self) -> None:
         for ep in self.endpoints:
             ep.close()
+
+
+PROC_NET_UDP = ("/proc/net/udp", "/proc/net/udp6")
+
+
+def udp_socket_drops(inode: int) -> int | None:
+    """``drops`` of the UDP socket with this inode in /proc/net/udp{,6} (None: not found, or
+    not Linux). Columns: sl local rem st tx:rx tr:when retrnsmt uid timeout inode ref ptr drops."""
+    key = str(inode)
+    for path in PROC_NET_UDP:
+        try:
+            with open(path) as f:
+                next(f, None)
+                for line in f:
+                    fields = line.split()
+                    if len(fields) >= 13 and fields[9] == key:
+                        return int(fields[12])
+        except OSError:
+            continue
+    return None
