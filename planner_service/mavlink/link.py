@@ -176,6 +176,7 @@ class Link:
         self.endpoints = [UdpEndpoint(i, e, self._on_datagram) for i, e in enumerate(endpoints)]
         self.systems: dict[int, SystemLink] = {}
         self._listeners: list[Listener] = []
+        self._by_source: dict[int, list[Listener]] = {}
         self._heartbeat_type = heartbeat_type
         self._heartbeat_task: asyncio.Task[None] | None = None
         self.inbound: ByteFilter | None = None
@@ -193,10 +194,13 @@ class Link:
             raise
         self._heartbeat_task = asyncio.create_task(self._heartbeats(), name="heartbeat")
 
-    def listen(self, listener: Listener) -> Callable[[], None]:
-        """Call ``listener`` with every message received; returns the function that stops it."""
-        self._listeners.append(listener)
-        return lambda: self._listeners.remove(listener)
+    def listen(self, listener: Listener, source: int | None = None) -> Callable[[], None]:
+        """Call ``listener`` with every message received (from system ``source`` only, if
+        given); returns the function that stops it. By source, because at 64 vehicles every
+        message offered to every vehicle's mission client cost 64 calls per report."""
+        listeners = self._listeners if source is None else self._by_source.setdefault(source, [])
+        listeners.append(listener)
+        return lambda: listeners.remove(listener)
 
     # --- in -------------------------------------------------------------------------------
 
@@ -224,7 +228,7 @@ class Link:
             if self.tap is not None:
                 self._tap(t_us, bytes(msg.get_msgbuf()), False)
             self._note_system(msg, ep.index, addr, now)
-            for listener in list(self._listeners):
+            for listener in [*self._listeners, *self._by_source.get(msg.get_srcSystem(), ())]:
                 try:
                     listener(msg)
                 except Exception:  # one bad consumer must not take the link down

@@ -142,7 +142,7 @@ class MissionClient:
         return self._timings[0]
 
     def __enter__(self) -> MissionClient:
-        self._stop_listening = self.link.listen(self._on_message)
+        self._stop_listening = self.link.listen(self._on_message, self.sysid)
         return self
 
     def __exit__(self, *exc: object) -> None:
