@@ -1,8 +1,11 @@
 """Receding horizon control (paper section 3): one cycle, snapshot -> one waypoint list per UAV.
 
 At t_k every UAV still hunting gets a 2D-equal-step path from its position O(t_k) to its target's
-position T(t_k), all optimised together (the swarm couples through eq. 6). The UAV flies the
-first Δt of it; at t_k+1 the problem is posed again from the new positions.
+position T(t_k). The swarm couples through eq. 6 and 13 only, between UAVs that can meet within
+the look-ahead: each group of such UAVs is optimised together, the groups apart and side by side
+(``decompose``), which for the joint problem is exact. The UAV flies the first Δt of its path; at
+t_k+1 the problem is posed again from the new positions. The searches may share a deadline
+(``SearchClock``): the cycle is then anytime, the best plans found by it are taken.
 
 Termination (DESIGN.md decision 9): a UAV is done when its target is within strike range or no
 longer alive; the engagement ends when every UAV is done. A done UAV is planned toward a
