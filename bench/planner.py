@@ -1,6 +1,6 @@
 """Planner benchmark: one RHC cycle of the paper's engagement, our FA / improved FA vs peers.
 
-    python -m bench.planner [--quick] [--json PATH]
+    python -m bench.planner [--quick] [--json PATH] [--only-nvn] [--sizes 4,16,64] [--seeds K]
 
 Prints one JSON document on stdout (and writes it to PATH), one progress line per stage on
 stderr. Stages:
@@ -593,15 +593,56 @@ def _all_runs(
     return extra
 
 
+def _sizes(text: str) -> tuple[int, ...]:
+    try:
+        sizes = tuple(int(x) for x in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a list of sizes: {text!r}") from None
+    if not sizes or any(n <= 0 or n % 4 for n in sizes):
+        raise argparse.ArgumentTypeError("sizes must be positive multiples of 4")
+    return sizes
+
+
+def run_nvn_only(config: BenchConfig, scenario_path: str = DEFAULT_SCENARIO) -> Json:
+    """Stage 4 alone: the scaling rows, joint and decomposed side by side."""
+    started = time.perf_counter()
+    machine_at_start = machine_info()
+    scenario = load_scenario(scenario_path)
+    rows = nvn_stage(scenario, scenario.planner, config)
+    return {
+        "meta": {
+            "timestamp": dt.datetime.now(dt.UTC).isoformat(timespec="seconds"),
+            "mode": "nvn",
+            "scenario": scenario_path,
+            "machine": machine_at_start,
+            "load_average_at_end": machine_info()["load_average_1_5_15"],
+            "elapsed_s": round(time.perf_counter() - started, 2),
+        },
+        "nvn": rows,
+    }
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     tune_for_planning()
     parser = argparse.ArgumentParser(prog="python -m bench.planner", description=DESCRIPTION)
     parser.add_argument("--quick", action="store_true", help="fewer seeds and shorter long runs")
     parser.add_argument("--json", type=Path, help="also write the JSON document here")
     parser.add_argument("--scenario", default=DEFAULT_SCENARIO)
+    parser.add_argument("--only-nvn", action="store_true",
+                        help="the N v N scaling rows alone (joint and decomposed)")  # fmt: skip
+    parser.add_argument("--sizes", type=_sizes, help="N v N sizes, e.g. 4,16,64 (multiples of 4)")
+    parser.add_argument("--seeds", type=int, help="seeds per N v N row")
     args = parser.parse_args(argv)
     mode = "quick" if args.quick else "full"
-    doc = run_benchmark(QUICK if args.quick else FULL, args.scenario, mode)
+    config = QUICK if args.quick else FULL
+    if args.sizes:
+        config = replace(config, nvn_sizes=args.sizes)
+    if args.seeds:
+        config = replace(config, nvn_seeds=args.seeds)
+    if args.only_nvn:
+        doc = run_nvn_only(config, args.scenario)
+    else:
+        doc = run_benchmark(config, args.scenario, mode)
     text = json.dumps(doc, indent=2)
     print(text)
     if args.json:
