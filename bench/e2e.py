@@ -5,16 +5,29 @@
 
 Starts ``uav-sim`` (the paper scenario, real time) as a subprocess and the daemon's ``Service``
 in this process (control socket off), waits until every aircraft has been heard, then N times:
-take one snapshot, plan it in the worker thread, submit the four missions and wait for the four
-MISSION_ACKs. Wall clock with ``time.perf_counter``; the upload tolerance is 0 so that every
-iteration uploads. Figures (ms):
+take one snapshot, plan it as ``Service._cycle`` does (the planner's child process, which the
+service's executor thread waits on while the event loop goes on serving the link), submit the
+four missions and wait for the four MISSION_ACKs. Wall clock with ``time.perf_counter``; the
+upload tolerance is 0 so that every iteration uploads. Figures (ms):
 
 - ``e2e``: snapshot taken -> last of the 4 MISSION_ACK ACCEPTED (plan included);
-- ``plan``: the RHC step alone, in the worker thread;
+- ``plan``: snapshot taken -> plan back on the event loop, what a cycle waits for; split
+  (``plan_split_ms``, ``plan_worker.StepTiming``) into ``to_child`` (pickle, pipe, the child
+  waking), ``child_step`` (``RhcPlanner.step`` inside the child), ``back`` (the answer's
+  pickle, pipe and unpickle) and ``snapshot_and_thread`` (the snapshot and the hops between
+  the loop and the executor's thread);
 - ``upload``: plans ready -> last ACCEPTED (MISSION_COUNT .. MISSION_ACK for 4 vehicles at once);
 - ``set_current``: ACCEPTED -> MISSION_CURRENT confirmed, not part of ``e2e``;
-plus the event loop's worst blocking while this ran (and over the iterations alone). Prints one
-JSON document.
+plus the event loop's worst blocking while this ran (and over the iterations alone).
+
+The peer, on the same snapshots: a planner built from the same ``PlannerSpec`` in this process,
+fed every iteration's snapshot in the same order, so that its state and its plans stay the
+child's (``same_plans``). After the iteration and the same pause as before the child's plan, it
+plans the snapshot on the loop's thread (``offline_step``), then a copy of it as it was plans
+the same snapshot again at once (``offline_warm_step``: the same work back to back, as
+``bench.planner`` times it). ``child_vs_offline`` gives ``plan`` and ``child_step`` against
+``offline_step``: ratios of p50 and p95 and the median of the per-iteration ratios (paired, so
+that the drift of a shared machine's load falls on both alike). Prints one JSON document.
 
 ``--web-client idle|sse|chromium`` also serves the live map (``planner_service.web``) on a free
 loopback port, with no page connected, or one (a separate process reading the event stream, or
@@ -30,6 +43,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import contextlib
+import copy
 import json
 import sys
 import tempfile
@@ -43,13 +57,20 @@ import numpy as np
 from bench.browser import headless_chromium
 from planner_service.config import WebConfig
 from planner_service.demo import SitlProcess, config_for, free_udp_port
-from planner_service.planning.rhc import CyclePlan
+from planner_service.plan_worker import PlannerSpec, warm_up
+from planner_service.planning.rhc import CyclePlan, RhcPlanner
+from planner_service.planning.snapshot import Snapshot
+from planner_service.runtime import tune_for_planning
 from planner_service.service import CycleMetrics, CycleRecord, LoopProbe, Service
 from planner_service.uploader import UploadOutcome
 from planner_service.web.server import LiveMapServer
 from swarm_common.scenario import load_scenario
 
 PAPER = Path(__file__).resolve().parent.parent / "config" / "scenario-paper.yaml"
+PAUSE_S = 0.2
+"""Idle before each plan, the child's and the offline one alike (a daemon idles Δt minus the
+cycle: the plan always starts on caches the rest of the machine had meanwhile)."""
+OFFLINE_SETTLE_S = 0.02
 
 
 def _stats(xs: list[float]) -> dict[str, float]:
@@ -64,7 +85,7 @@ def _stats(xs: list[float]) -> dict[str, float]:
 WEB_CLIENTS = ("none", "idle", "sse", "chromium")
 
 
-def _record(k: int, service: Service, snap: Any, plan: CyclePlan, plan_ms: float,
+def _record(k: int, service: Service, snap: Snapshot, plan: CyclePlan, plan_ms: float,
             outcomes: list[UploadOutcome]) -> CycleRecord:  # fmt: skip
     """What ``Service._cycle`` hands its observers, for this iteration."""
     r = plan.result
@@ -92,7 +113,17 @@ async def measure(
         config = replace(config, planner=replace(config.planner, upload_tolerance_m=0.0))
         sitl = await SitlProcess.start(PAPER, [port], 1.0, profile, Path(tmp) / "t.jsonl", 1)
         service = Service(config, control=False)
-        e2e, plan, upload, current = [], [], [], []
+        e2e, plan, upload, current, offline_ms, offline_warm_ms = [], [], [], [], [], []
+        split: dict[str, list[float]] = {
+            "to_child": [], "child_step": [], "back": [], "snapshot_and_thread": []
+        }  # fmt: skip
+        same_plans = True
+        # The peer: the same planner in this process, fed the same snapshots in the same order,
+        # so that its state (warm start, random stream) and its plans stay the child's.
+        spec = PlannerSpec.of(config.planner)
+        tune_for_planning()
+        warm_up(spec, strict=True)
+        offline = spec.build()
         loop = asyncio.get_running_loop()
         web: dict[str, Any] = {"client": web_client}
         page: WebPage | None = None
@@ -112,8 +143,13 @@ async def measure(
             for k in range(iterations):
                 t0 = time.perf_counter()
                 snap = service.take_snapshot()
-                cycle = await loop.run_in_executor(service._executor, service.planner.step, snap)
+                # Exactly as Service._cycle: the executor's thread waits on the child process.
+                cycle = await loop.run_in_executor(
+                    service._executor, service.planner.step, snap, k
+                )
                 t1 = time.perf_counter()
+                timing = service.planner.last_timing
+                assert timing is not None
                 jobs, _ = service._submit(k, cycle, time.time())
                 outcomes = await asyncio.gather(*(j.done for j in jobs))
                 t2 = time.perf_counter()
@@ -122,6 +158,10 @@ async def measure(
                 last_ack = max(o.upload_ms for o in outcomes)
                 e2e.append((t1 - t0) * 1000.0 + last_ack)
                 plan.append((t1 - t0) * 1000.0)
+                split["child_step"].append(timing.child_step_ms)
+                split["to_child"].append(timing.to_child_ms)
+                split["back"].append(timing.back_ms)
+                split["snapshot_and_thread"].append((t1 - t0) * 1000.0 - timing.total_ms)
                 upload.append(last_ack)
                 current.append((t2 - t1) * 1000.0 - last_ack)
                 # What a page costs shows in the next iteration: the message is built, sent and
@@ -132,7 +172,14 @@ async def measure(
                     record = _record(k, service, snap, cycle, (t1 - t0) * 1000.0, outcomes)
                     for observe in service.observers:  # as at the end of a cycle
                         observe(record)
-                await asyncio.sleep(0.2)
+                await asyncio.sleep(PAUSE_S)
+                ms, warm_ms, same = await _offline_step(
+                    offline, snap, cycle, (service.probe, probe)
+                )
+                offline_ms.append(ms)
+                offline_warm_ms.append(warm_ms)
+                same_plans = same_plans and same
+                await asyncio.sleep(PAUSE_S - OFFLINE_SETTLE_S)
             block = service.probe.max_block_ms
             probing.cancel()
             await asyncio.gather(probing, return_exceptions=True)
@@ -149,12 +196,56 @@ async def measure(
         "iterations": iterations,
         "e2e_ms": _stats(e2e),
         "plan_ms": _stats(plan),
+        "plan_split_ms": {part: _stats(xs) for part, xs in split.items()},
+        "offline_step_ms": _stats(offline_ms),
+        "offline_warm_step_ms": _stats(offline_warm_ms),
+        "offline_cold_vs_warm_paired_median_ratio": round(
+            float(np.median(np.array(offline_ms) / np.array(offline_warm_ms))), 3
+        ),
+        "child_vs_offline": _ratios(plan, split["child_step"], offline_ms),
+        "same_plans": same_plans,
         "upload_ms": _stats(upload),
         "set_current_ms": _stats(current),
         "loop_max_block_ms": round(block, 2),
         "loop_max_block_iterations_ms": round(block_iterations, 2),
         "web": web,
     }
+
+
+async def _offline_step(
+    planner: RhcPlanner, snap: Snapshot, child_plan: CyclePlan, probes: tuple[LoopProbe, ...]
+) -> tuple[float, float, bool]:
+    """The offline step of ``snap`` in this process after the pause (ms), the same step again at
+    once on a copy of the planner as it was (ms: what a back-to-back loop such as
+    ``bench.planner`` times), and whether it planned what the child did. Both block the event
+    loop, in the pause between iterations, so that nothing competes with them for the GIL; the
+    loop probes are then told to forget that block, which is the bench's, not the daemon's."""
+    before = [p.max_block_ms for p in probes]
+    twin = copy.deepcopy(planner)
+    t = time.perf_counter()
+    mine = planner.step(snap)
+    t1 = time.perf_counter()
+    again = twin.step(snap)
+    t2 = time.perf_counter()
+    await asyncio.sleep(OFFLINE_SETTLE_S)  # the probes' late wake-up after the block
+    for p, m in zip(probes, before, strict=True):
+        p.max_block_ms = m
+    if again.plans != mine.plans:
+        raise RuntimeError("the copied planner planned otherwise: the warm figure is not paired")
+    return (t1 - t) * 1000.0, (t2 - t1) * 1000.0, mine.plans == child_plan.plans
+
+
+def _ratios(plan: list[float], child_step: list[float], offline: list[float]) -> dict[str, float]:
+    """The plan as a cycle waits for it, and the step inside the child, each against the
+    offline step of the same snapshot: ratios of the percentiles and the median of the
+    per-iteration ratios (paired: the drift of a shared machine falls on both alike)."""
+    out: dict[str, float] = {}
+    for name, xs in (("plan", plan), ("child_step", child_step)):
+        a, b = np.array(xs), np.array(offline)
+        for q in (50, 95):
+            out[f"{name}_p{q}_ratio"] = round(float(np.percentile(a, q) / np.percentile(b, q)), 3)
+        out[f"{name}_paired_median_ratio"] = round(float(np.median(a / b)), 3)
+    return out
 
 
 def _paired(e2e: list[float], groups: list[bool | None]) -> dict[str, Any]:

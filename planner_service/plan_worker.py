@@ -30,6 +30,7 @@ import time
 from dataclasses import dataclass
 from multiprocessing.connection import Connection
 from multiprocessing.process import BaseProcess
+from typing import Any
 
 from planner_service.config import PlannerConfig
 from planner_service.planning.rhc import CyclePlan, RhcPlanner
@@ -144,8 +145,21 @@ def warm_up(spec: PlannerSpec, strict: bool = False) -> None:
             raise
 
 
+@dataclass(frozen=True)
+class StepTiming:
+    """Where one ``step``'s wall time went (ms). The child stamps with ``time.perf_counter``,
+    which on Linux is CLOCK_MONOTONIC, one clock for every process, so the parent can subtract
+    the child's stamps from its own."""
+
+    total_ms: float  # the parent's send -> the plan unpickled in the parent
+    to_child_ms: float  # pickle, pipe, the child waking, unpickle: until its step begins
+    child_step_ms: float  # ``RhcPlanner.step`` inside the child (what an offline step times)
+    back_ms: float  # the child's pickle and send, the parent waking, its unpickle
+
+
 def _serve(spec: PlannerSpec, conn: Connection) -> None:
-    """Child process: plan every snapshot received until the pipe closes."""
+    """Child process: plan every snapshot received until the pipe closes. Each answer is
+    ``(plan or PlannerFailed, step began, step ended)``, stamps for ``StepTiming``."""
     tune_for_planning()
     warm_up(spec)
     planner = spec.build()
@@ -155,10 +169,13 @@ def _serve(spec: PlannerSpec, conn: Connection) -> None:
             snapshot = conn.recv()
         except EOFError:
             return
+        began = time.perf_counter()
+        answer: CyclePlan | PlannerFailed
         try:
-            conn.send(planner.step(snapshot))
+            answer = planner.step(snapshot)
         except Exception as exc:  # the parent logs it; this cycle is lost, not the daemon
-            conn.send(PlannerFailed(f"{type(exc).__name__}: {exc}"))
+            answer = PlannerFailed(f"{type(exc).__name__}: {exc}")
+        conn.send((answer, began, time.perf_counter()))
 
 
 @dataclass
@@ -208,6 +225,7 @@ class PlannerProcess:
         self._pending_since = 0.0
         self._stopped = False
         self.stats = PlannerStats()
+        self.last_timing: StepTiming | None = None  # of the last step that was answered
 
     # --- what status shows -----------------------------------------------------------------
 
@@ -302,24 +320,32 @@ class PlannerProcess:
                 self.stats.skipped += 1
                 raise PlannerRestarting(f"{label}a new planning process is starting")
         # Only this (single) worker thread uses the serving pipe; the lock stays free meanwhile.
-        t = time.monotonic()
+        t = time.perf_counter()
         try:
             # The snapshot pickles to under 1 kB (4 v 4) against a 64 kB pipe buffer, and at
             # most one is ever unread, so this send cannot block on a child that stopped reading.
             child.conn.send(snapshot)
             answered = child.conn.poll(self.timeout_s)
-            answer = child.conn.recv() if answered else None
+            reply: Any = child.conn.recv() if answered else None
         except (EOFError, OSError) as exc:
             self._replace(child, cycle, "crash", None)
             raise PlannerCrashed(f"{label}the planning process died ({exc})") from exc
         if not answered:
-            waited = time.monotonic() - t
+            waited = time.perf_counter() - t
             self._replace(child, cycle, "timeout", waited)
             raise PlannerTimeout(
                 f"{label}no plan within {self.timeout_s:.3g} s (waited {waited:.3f} s): "
                 f"planning process {child.pid} killed",
                 waited,
             )
+        received = time.perf_counter()
+        answer, began, ended = reply
+        self.last_timing = StepTiming(
+            total_ms=(received - t) * 1000.0,
+            to_child_ms=(began - t) * 1000.0,
+            child_step_ms=(ended - began) * 1000.0,
+            back_ms=(received - ended) * 1000.0,
+        )
         if isinstance(answer, PlannerFailed):
             self.stats.errors += 1
             raise PlannerFailed(f"{label}{answer}")

@@ -56,9 +56,18 @@ def test_child_process_plans_the_same_as_in_process(paper, snapshot0):  # type: 
     try:
         assert worker.state == "running" and worker.spare_ready
         assert worker.pid is not None and worker.spare_pid not in (None, worker.pid)
+        assert worker.last_timing is None
         assert worker.step(snapshot0).plans == here.step(snapshot0).plans
         # The child keeps its state (the warm start) between calls, as the local one does.
+        t = time.perf_counter()
         assert worker.step(snapshot0).plans == here.step(snapshot0).plans
+        wall_ms = (time.perf_counter() - t) * 1000.0
+        # The child's stamps are on the parent's clock: each leg is positive and they add up
+        # to no more than the parent saw (which includes the local plan after it).
+        timing = worker.last_timing
+        assert timing is not None
+        assert timing.to_child_ms > 0 and timing.child_step_ms > 0 and timing.back_ms > 0
+        assert timing.total_ms < wall_ms
     finally:
         worker.stop()
     assert worker.pid is None and worker.state == "stopped"
