@@ -5,17 +5,17 @@
 
 Starts ``uav-sim`` (the paper scenario, real time) as a subprocess and the daemon's ``Service``
 in this process (control socket off), waits until every aircraft has been heard, then N times:
-take one snapshot, plan it as ``Service._cycle`` does (the planner's child process, which the
-service's executor thread waits on while the event loop goes on serving the link), submit the
-four missions and wait for the four MISSION_ACKs. Wall clock with ``time.perf_counter``; the
-upload tolerance is 0 so that every iteration uploads. Figures (ms):
+take one snapshot, plan it as ``Service._cycle`` does (``PlannerProcess.step_async``: the
+planner's child process, whose answer the event loop awaits on the pipe while it goes on serving
+the link), submit the four missions and wait for the four MISSION_ACKs. Wall clock with
+``time.perf_counter``; the upload tolerance is 0 so that every iteration uploads. Figures (ms):
 
 - ``e2e``: snapshot taken -> last of the 4 MISSION_ACK ACCEPTED (plan included);
 - ``plan``: snapshot taken -> plan back on the event loop, what a cycle waits for; split
   (``plan_split_ms``, ``plan_worker.StepTiming``) into ``to_child`` (pickle, pipe, the child
   waking), ``child_step`` (``RhcPlanner.step`` inside the child), ``back`` (the answer's
-  pickle, pipe and unpickle) and ``snapshot_and_thread`` (the snapshot and the hops between
-  the loop and the executor's thread);
+  pickle, pipe, the loop waking, unpickle) and ``snapshot_and_loop`` (taking the snapshot,
+  and the loop's turn from the answer to the awaiting cycle);
 - ``upload``: plans ready -> last ACCEPTED (MISSION_COUNT .. MISSION_ACK for 4 vehicles at once);
 - ``set_current``: ACCEPTED -> MISSION_CURRENT confirmed, not part of ``e2e``;
 plus the event loop's worst blocking while this ran (and over the iterations alone).
@@ -115,7 +115,7 @@ async def measure(
         service = Service(config, control=False)
         e2e, plan, upload, current, offline_ms, offline_warm_ms = [], [], [], [], [], []
         split: dict[str, list[float]] = {
-            "to_child": [], "child_step": [], "back": [], "snapshot_and_thread": []
+            "to_child": [], "child_step": [], "back": [], "snapshot_and_loop": []
         }  # fmt: skip
         same_plans = True
         # The peer: the same planner in this process, fed the same snapshots in the same order,
@@ -124,7 +124,6 @@ async def measure(
         tune_for_planning()
         warm_up(spec, strict=True)
         offline = spec.build()
-        loop = asyncio.get_running_loop()
         web: dict[str, Any] = {"client": web_client}
         page: WebPage | None = None
         try:
@@ -143,10 +142,7 @@ async def measure(
             for k in range(iterations):
                 t0 = time.perf_counter()
                 snap = service.take_snapshot()
-                # Exactly as Service._cycle: the executor's thread waits on the child process.
-                cycle = await loop.run_in_executor(
-                    service._executor, service.planner.step, snap, k
-                )
+                cycle = await service.planner.step_async(snap, k)  # exactly as Service._cycle
                 t1 = time.perf_counter()
                 timing = service.planner.last_timing
                 assert timing is not None
@@ -161,7 +157,7 @@ async def measure(
                 split["child_step"].append(timing.child_step_ms)
                 split["to_child"].append(timing.to_child_ms)
                 split["back"].append(timing.back_ms)
-                split["snapshot_and_thread"].append((t1 - t0) * 1000.0 - timing.total_ms)
+                split["snapshot_and_loop"].append((t1 - t0) * 1000.0 - timing.total_ms)
                 upload.append(last_ack)
                 current.append((t2 - t1) * 1000.0 - last_ack)
                 # What a page costs shows in the next iteration: the message is built, sent and

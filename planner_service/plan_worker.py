@@ -6,7 +6,10 @@ the event loop, so the loop's answers to mission requests wait and the plan itse
 (measured: 46 ms a cycle in a thread next to the loop, 30 ms alone). In a child process started
 with ``spawn`` (no inherited threads or sockets) the plan runs on its own core; the parent only
 sends the snapshot and receives the plan through a pipe. The child keeps the planner, and so the
-warm start from the previous cycle, between calls.
+warm start from the previous cycle, between calls. The event loop itself sends the snapshot and
+awaits the answer on the pipe (``step_async``): a thread waiting for the child instead would
+cost two more wake-ups per cycle, and after each it would wait for the GIL while the loop holds
+it (up to the 5 ms switch interval each way).
 
 Faults (each counted in ``PlannerStats``, each costing only the cycle it happens in):
 - no answer within ``timeout_s`` (a deadlock, a BLAS hang, SIGSTOP): the child is SIGKILLed (which
@@ -23,8 +26,13 @@ planned seconds stale. A child not ready within ``restart_timeout_s`` is killed
 
 from __future__ import annotations
 
+import asyncio
 import logging
 import multiprocessing as mp
+import os
+import pickle
+import socket
+import struct
 import threading
 import time
 from dataclasses import dataclass
@@ -106,7 +114,7 @@ class PlannerRestart:
     """One replacement of the planning process, as ``status`` shows it."""
 
     cycle: int | None  # the cycle that found the fault
-    reason: str  # timeout | crash | down (a previous replacement failed)
+    reason: str  # timeout | crash | cancelled (a step abandoned) | down (a replacement failed)
     at_unix: float
     waited_s: float | None  # how long that cycle waited before the kill (timeouts)
     old_pid: int | None
@@ -182,23 +190,66 @@ def _serve(spec: PlannerSpec, conn: Connection) -> None:
 class _Child:
     proc: BaseProcess
     conn: Connection
+    _sock: socket.socket | None = None
 
     @property
     def pid(self) -> int:
         assert self.proc.pid is not None  # set by start()
         return self.proc.pid
 
+    def sock(self) -> socket.socket:
+        """The pipe's parent end for the event loop, non-blocking. Made once the child serves:
+        O_NONBLOCK is shared by every descriptor of the pipe's end, and the blocking reads of
+        ``_wait_ready`` (in a starter thread) must not see it."""
+        if self._sock is None:
+            self._sock = socket.socket(fileno=os.dup(self.conn.fileno()))
+            self._sock.setblocking(False)
+        return self._sock
+
+    def close_pipe(self) -> None:
+        """Both descriptors of the parent's end: the child sees EOF once both are closed."""
+        if self._sock is not None:
+            self._sock.close()
+        self.conn.close()
+
     def kill(self) -> int | None:
         """SIGKILL (which ends a stopped process too), reap, close the pipe: the exit code."""
-        self.conn.close()
+        self.close_pipe()
         self.proc.kill()
         self.proc.join(REAP_TIMEOUT_S)
         return self.proc.exitcode
 
 
+_HEADER = struct.Struct("!i")  # multiprocessing.Connection's framing, which the child reads
+
+
+async def _exchange(sock: socket.socket, snapshot: Snapshot) -> Any:
+    """Send one snapshot and read one answer, as ``Connection.send``/``recv`` frame them, on the
+    event loop: it waits for the pipe to be readable and never blocks on a partial message."""
+    loop = asyncio.get_running_loop()
+    payload = pickle.dumps(snapshot, protocol=pickle.HIGHEST_PROTOCOL)
+    await loop.sock_sendall(sock, _HEADER.pack(len(payload)) + payload)
+    (size,) = _HEADER.unpack(await _read_exactly(loop, sock, _HEADER.size))
+    if size < 0:  # the 8-byte length of a message over 2 GiB: never a plan
+        raise OSError(f"unexpected frame from the planning process (size {size})")
+    return pickle.loads(await _read_exactly(loop, sock, size))
+
+
+async def _read_exactly(loop: asyncio.AbstractEventLoop, sock: socket.socket, n: int) -> bytearray:
+    buf = bytearray(n)
+    view = memoryview(buf)
+    got = 0
+    while got < n:
+        k = await loop.sock_recv_into(sock, view[got:])
+        if k == 0:
+            raise EOFError("the planning process closed its pipe")
+        got += k
+    return buf
+
+
 class PlannerProcess:
-    """``step(snapshot) -> CyclePlan`` answered by a child process within ``timeout_s`` (blocking
-    up to that long; call it from one worker thread).
+    """``await step_async(snapshot) -> CyclePlan`` answered by a child process within
+    ``timeout_s``, from one event loop (``step``: the same, blocking, for callers without one).
 
     A second child, started, warmed up and idle, stands by (``spare_pid``): a replacement takes
     over the next cycle instead of seconds of imports and warm-up later, at the price of one
@@ -303,7 +354,7 @@ class PlannerProcess:
         if spare is not None:
             spare.kill()
         if active is not None:
-            active.conn.close()  # a healthy child sees EOF and returns
+            active.close_pipe()  # a healthy child sees EOF and returns
             active.proc.join(timeout=1.0)
             if active.proc.is_alive():  # hung or stopped: it will not read the EOF
                 active.kill()
@@ -311,6 +362,10 @@ class PlannerProcess:
     # --- one cycle -------------------------------------------------------------------------
 
     def step(self, snapshot: Snapshot, cycle: int | None = None) -> CyclePlan:
+        """``step_async`` on an event loop of its own: for callers that have none."""
+        return asyncio.run(self.step_async(snapshot, cycle))
+
+    async def step_async(self, snapshot: Snapshot, cycle: int | None = None) -> CyclePlan:
         """The plan for ``snapshot``, or a PlannerError within ``timeout_s``."""
         label = "" if cycle is None else f"cycle {cycle}: "
         with self._lock:
@@ -319,25 +374,29 @@ class PlannerProcess:
             if child is None:
                 self.stats.skipped += 1
                 raise PlannerRestarting(f"{label}a new planning process is starting")
-        # Only this (single) worker thread uses the serving pipe; the lock stays free meanwhile.
+        # Only this loop uses the serving pipe; the lock stays free meanwhile.
         t = time.perf_counter()
         try:
-            # The snapshot pickles to under 1 kB (4 v 4) against a 64 kB pipe buffer, and at
-            # most one is ever unread, so this send cannot block on a child that stopped reading.
-            child.conn.send(snapshot)
-            answered = child.conn.poll(self.timeout_s)
-            reply: Any = child.conn.recv() if answered else None
-        except (EOFError, OSError) as exc:
-            self._replace(child, cycle, "crash", None)
-            raise PlannerCrashed(f"{label}the planning process died ({exc})") from exc
-        if not answered:
+            # The snapshot pickles to under 1 kB (4 v 4) against the pipe's buffer, and at most
+            # one is ever unread, so the send does not wait on a child that stopped reading.
+            reply = await asyncio.wait_for(_exchange(child.sock(), snapshot), self.timeout_s)
+        except TimeoutError:
             waited = time.perf_counter() - t
-            self._replace(child, cycle, "timeout", waited)
+            # Kill, reap and spawn take milliseconds, in a thread so that the loop serves on.
+            await asyncio.to_thread(self._replace, child, cycle, "timeout", waited)
             raise PlannerTimeout(
                 f"{label}no plan within {self.timeout_s:.3g} s (waited {waited:.3f} s): "
                 f"planning process {child.pid} killed",
                 waited,
-            )
+            ) from None
+        except (EOFError, OSError) as exc:
+            await asyncio.to_thread(self._replace, child, cycle, "crash", None)
+            raise PlannerCrashed(f"{label}the planning process died ({exc})") from exc
+        except asyncio.CancelledError:
+            # Its answer may still come and would be read as the next snapshot's: the pipe is
+            # out of step, so this child is replaced like a hung one.
+            self._replace(child, cycle, "cancelled", None)
+            raise
         received = time.perf_counter()
         answer, began, ended = reply
         self.last_timing = StepTiming(
@@ -366,7 +425,7 @@ class PlannerProcess:
                 self._active = None
             if reason == "timeout":
                 self.stats.timeouts += 1
-            else:
+            elif reason == "crash":
                 self.stats.crashes += 1
             record = PlannerRestart(cycle, reason, time.time(), waited, child.pid, exitcode)
             self.stats.restarts += 1

@@ -5,7 +5,7 @@ Every Δt (wall clock ``dt_s / time_scale``) one cycle runs:
 2. engagement bookkeeping: a UAV whose target is within strike range, or whose target stopped
    reporting, is done (``planning.rhc.is_done``, sticky, as the sim's referee keeps it);
 3. the plan, computed in a child process (``plan_worker``) so that the event loop keeps serving
-   the link and neither waits for the other's GIL;
+   the link and neither waits for the other's GIL; the loop itself awaits the answer on the pipe;
 4. the missions uploaded to all vehicles concurrently (one transfer per vehicle at a time, a newer
    plan superseding a queued one; an unchanged plan is not sent again), each followed by making its
    first new waypoint current;
@@ -29,7 +29,6 @@ import signal
 import time
 from collections import deque
 from collections.abc import Callable
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass, field, replace
 from typing import TYPE_CHECKING, Any
 
@@ -173,7 +172,6 @@ class Service:
         # cold start: seconds), or a planner that never answers, is.
         self.watchdog = ProgressWatchdog(self.notifier, 2 * self.planner.timeout_s + 3 * period)
         self.probe = LoopProbe()
-        self._executor: ThreadPoolExecutor | None = None
         self._tasks: list[asyncio.Task[None]] = []
         self._control: ControlServer | None = None
         self._started = time.monotonic()
@@ -214,9 +212,8 @@ class Service:
             await self.link.aclose()
             await self._close_records()
             raise
-        self._executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="planner")
         try:
-            await asyncio.get_running_loop().run_in_executor(self._executor, self.planner.start)
+            await asyncio.to_thread(self.planner.start)
         except BaseException:
             await self._close_io()
             raise
@@ -266,9 +263,6 @@ class Service:
         if self._control is not None:
             await self._control.stop()
             self._control = None
-        if self._executor is not None:
-            self._executor.shutdown(wait=True, cancel_futures=True)
-            self._executor = None
         self.planner.stop()
 
     async def run(self, stop: asyncio.Event) -> None:
@@ -438,10 +432,10 @@ class Service:
         report = self._report
         t_plan = time.perf_counter()
         # Nothing below is uploaded unless the plan comes back: on any failure the vehicles
-        # keep the whole missions they hold. The step waits at most the cycle deadline, in the
-        # executor's thread, so the loop goes on serving the link meanwhile.
+        # keep the whole missions they hold. The step waits at most the cycle deadline, and
+        # the loop goes on serving the link meanwhile.
         try:
-            plan = await loop.run_in_executor(self._executor, self.planner.step, snap, k)
+            plan = await self.planner.step_async(snap, k)
         except PlannerRestarting as exc:  # counted as skipped by the planner
             log.info("%s: cycle skipped, the vehicles keep their missions", exc)
             return

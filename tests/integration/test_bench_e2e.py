@@ -15,7 +15,7 @@ def test_e2e_plans_each_snapshot_in_the_child_and_offline_alike() -> None:
     # so the ratios compare the same work.
     assert out["same_plans"] is True
     split = out["plan_split_ms"]
-    assert set(split) == {"to_child", "child_step", "back", "snapshot_and_thread"}
+    assert set(split) == {"to_child", "child_step", "back", "snapshot_and_loop"}
     # The child's step is a part of the plan as the cycle waited for it.
     assert 0 < split["child_step"]["max"] <= out["plan_ms"]["max"]
     assert 0 < out["plan_ms"]["p50"] < out["e2e_ms"]["p50"]

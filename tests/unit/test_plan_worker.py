@@ -9,6 +9,7 @@ to be slow.
 
 from __future__ import annotations
 
+import asyncio
 import multiprocessing as mp
 import os
 import signal
@@ -234,4 +235,32 @@ def test_stop_during_a_start_ends_it_and_leaves_no_process(paper, snapshot0):  #
     worker.stop()
     assert time.monotonic() - t < SLACK_S
     assert worker.state == "stopped" and worker.pid is None and worker.pids == ()
+    assert planner_children() == []
+
+
+def test_a_step_abandoned_midway_replaces_the_child_so_no_stale_answer_is_read(paper, snapshot0):  # type: ignore[no-untyped-def]
+    worker = PlannerProcess(spec_of(paper), timeout_s=30.0)
+    worker.start()
+    try:
+        old = worker.pid
+        assert old is not None
+        os.kill(old, signal.SIGSTOP)  # it holds the snapshot; its answer would come later
+
+        async def abandon() -> None:
+            task = asyncio.create_task(worker.step_async(snapshot0, cycle=1))
+            await asyncio.sleep(0.05)  # sent, and waiting for the answer
+            task.cancel()
+            with pytest.raises(asyncio.CancelledError):
+                await task
+
+        asyncio.run(abandon())
+        st = worker.stats
+        assert (st.restarts, st.timeouts, st.crashes) == (1, 0, 0)
+        assert st.last_restart is not None and st.last_restart.reason == "cancelled"
+        assert worker.pid not in (None, old) and old not in worker.pids
+        # The spare answers this snapshot, as a fresh planner does (it never planned before).
+        here = RhcPlanner(paper.rules, paper.planner, paper.speed_mps, paper.area_half_width_km, 7)
+        assert worker.step(snapshot0, cycle=2).plans == here.step(snapshot0).plans
+    finally:
+        worker.stop()
     assert planner_children() == []
