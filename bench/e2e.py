@@ -133,10 +133,11 @@ async def measure(
                 web["url"] = page.server.url
             while not service.tracks.all_heard():
                 await asyncio.sleep(0.05)
-            # The loop's worst blocking over the iterations alone (the figure above includes the
-            # start: planner processes, a browser starting, on a busy machine).
-            probe = LoopProbe()
-            probing = asyncio.create_task(probe.run(), name="iterations-probe")
+            # The loop's worst blocking over the iterations alone, from the service's own probe
+            # (a second probe would double the loop's wake-ups while the child plans); the start
+            # (planner processes, a browser starting, on a busy machine) is kept apart.
+            block_start = service.probe.max_block_ms
+            service.probe.max_block_ms = 0.0
             groups: list[bool | None] = []  # did the page get the previous iteration's state
             updated: bool | None = None
             for k in range(iterations):
@@ -169,17 +170,13 @@ async def measure(
                     for observe in service.observers:  # as at the end of a cycle
                         observe(record)
                 await asyncio.sleep(PAUSE_S)
-                ms, warm_ms, same = await _offline_step(
-                    offline, snap, cycle, (service.probe, probe)
-                )
+                ms, warm_ms, same = await _offline_step(offline, snap, cycle, service.probe)
                 offline_ms.append(ms)
                 offline_warm_ms.append(warm_ms)
                 same_plans = same_plans and same
                 await asyncio.sleep(PAUSE_S - OFFLINE_SETTLE_S)
-            block = service.probe.max_block_ms
-            probing.cancel()
-            await asyncio.gather(probing, return_exceptions=True)
-            block_iterations = probe.max_block_ms
+            block_iterations = service.probe.max_block_ms
+            block = max(block_start, block_iterations)
         finally:
             if page is not None:
                 web.update(await page.close())
@@ -192,6 +189,7 @@ async def measure(
         "iterations": iterations,
         "e2e_ms": _stats(e2e),
         "plan_ms": _stats(plan),
+        "plan_first_ms": round(plan[0], 2),  # the first plan after the child's warm-up
         "plan_split_ms": {part: _stats(xs) for part, xs in split.items()},
         "offline_step_ms": _stats(offline_ms),
         "offline_warm_step_ms": _stats(offline_warm_ms),
@@ -209,23 +207,22 @@ async def measure(
 
 
 async def _offline_step(
-    planner: RhcPlanner, snap: Snapshot, child_plan: CyclePlan, probes: tuple[LoopProbe, ...]
+    planner: RhcPlanner, snap: Snapshot, child_plan: CyclePlan, probe: LoopProbe
 ) -> tuple[float, float, bool]:
     """The offline step of ``snap`` in this process after the pause (ms), the same step again at
     once on a copy of the planner as it was (ms: what a back-to-back loop such as
     ``bench.planner`` times), and whether it planned what the child did. Both block the event
     loop, in the pause between iterations, so that nothing competes with them for the GIL; the
-    loop probes are then told to forget that block, which is the bench's, not the daemon's."""
-    before = [p.max_block_ms for p in probes]
+    loop probe is then told to forget that block, which is the bench's, not the daemon's."""
+    before = probe.max_block_ms
     twin = copy.deepcopy(planner)
     t = time.perf_counter()
     mine = planner.step(snap)
     t1 = time.perf_counter()
     again = twin.step(snap)
     t2 = time.perf_counter()
-    await asyncio.sleep(OFFLINE_SETTLE_S)  # the probes' late wake-up after the block
-    for p, m in zip(probes, before, strict=True):
-        p.max_block_ms = m
+    await asyncio.sleep(OFFLINE_SETTLE_S)  # the probe's late wake-up after the block
+    probe.max_block_ms = before
     if again.plans != mine.plans:
         raise RuntimeError("the copied planner planned otherwise: the warm figure is not paired")
     return (t1 - t) * 1000.0, (t2 - t1) * 1000.0, mine.plans == child_plan.plans
