@@ -27,7 +27,9 @@ plans the snapshot on the loop's thread (``offline_step``), then a copy of it as
 the same snapshot again at once (``offline_warm_step``: the same work back to back, as
 ``bench.planner`` times it). ``child_vs_offline`` gives ``plan`` and ``child_step`` against
 ``offline_step``: ratios of p50 and p95 and the median of the per-iteration ratios (paired, so
-that the drift of a shared machine's load falls on both alike). Prints one JSON document.
+that the drift of a shared machine's load falls on both alike); ``cpu_ms`` the CPU time of both
+steps (``time.thread_time``), so that a child that works more tells from one that waits longer
+for a core. Prints one JSON document.
 
 ``--web-client idle|sse|chromium`` also serves the live map (``planner_service.web``) on a free
 loopback port, with no page connected, or one (a separate process reading the event stream, or
@@ -117,6 +119,8 @@ async def measure(
         split: dict[str, list[float]] = {
             "to_child": [], "child_step": [], "back": [], "snapshot_and_loop": []
         }  # fmt: skip
+        child_cpu: list[float] = []
+        offline_cpu: list[float] = []
         same_plans = True
         # The peer: the same planner in this process, fed the same snapshots in the same order,
         # so that its state (warm start, random stream) and its plans stay the child's.
@@ -156,6 +160,7 @@ async def measure(
                 e2e.append((t1 - t0) * 1000.0 + last_ack)
                 plan.append((t1 - t0) * 1000.0)
                 split["child_step"].append(timing.child_step_ms)
+                child_cpu.append(timing.child_step_cpu_ms)
                 split["to_child"].append(timing.to_child_ms)
                 split["back"].append(timing.back_ms)
                 split["snapshot_and_loop"].append((t1 - t0) * 1000.0 - timing.total_ms)
@@ -170,8 +175,9 @@ async def measure(
                     for observe in service.observers:  # as at the end of a cycle
                         observe(record)
                 await asyncio.sleep(PAUSE_S)
-                ms, warm_ms, same = await _offline_step(offline, snap, cycle, service.probe)
+                ms, cpu_ms, warm_ms, same = await _offline_step(offline, snap, cycle, service.probe)
                 offline_ms.append(ms)
+                offline_cpu.append(cpu_ms)
                 offline_warm_ms.append(warm_ms)
                 same_plans = same_plans and same
                 await asyncio.sleep(PAUSE_S - OFFLINE_SETTLE_S)
@@ -192,10 +198,13 @@ async def measure(
         "plan_first_ms": round(plan[0], 2),  # the first plan after the child's warm-up
         "plan_split_ms": {part: _stats(xs) for part, xs in split.items()},
         "offline_step_ms": _stats(offline_ms),
+        "cpu_ms": {
+            "child_step": _stats(child_cpu),
+            "offline_step": _stats(offline_cpu),
+            "child_vs_offline_paired_median_ratio": _paired_ratio(child_cpu, offline_cpu),
+        },
         "offline_warm_step_ms": _stats(offline_warm_ms),
-        "offline_cold_vs_warm_paired_median_ratio": round(
-            float(np.median(np.array(offline_ms) / np.array(offline_warm_ms))), 3
-        ),
+        "offline_cold_vs_warm_paired_median_ratio": _paired_ratio(offline_ms, offline_warm_ms),
         "child_vs_offline": _ratios(plan, split["child_step"], offline_ms),
         "same_plans": same_plans,
         "upload_ms": _stats(upload),
@@ -208,24 +217,25 @@ async def measure(
 
 async def _offline_step(
     planner: RhcPlanner, snap: Snapshot, child_plan: CyclePlan, probe: LoopProbe
-) -> tuple[float, float, bool]:
-    """The offline step of ``snap`` in this process after the pause (ms), the same step again at
+) -> tuple[float, float, float, bool]:
+    """The offline step of ``snap`` in this process after the pause (ms; and its CPU ms), the
+    same step again at
     once on a copy of the planner as it was (ms: what a back-to-back loop such as
     ``bench.planner`` times), and whether it planned what the child did. Both block the event
     loop, in the pause between iterations, so that nothing competes with them for the GIL; the
     loop probe is then told to forget that block, which is the bench's, not the daemon's."""
     before = probe.max_block_ms
     twin = copy.deepcopy(planner)
-    t = time.perf_counter()
+    t, cpu = time.perf_counter(), time.thread_time()
     mine = planner.step(snap)
-    t1 = time.perf_counter()
+    t1, cpu = time.perf_counter(), time.thread_time() - cpu
     again = twin.step(snap)
     t2 = time.perf_counter()
     await asyncio.sleep(OFFLINE_SETTLE_S)  # the probe's late wake-up after the block
     probe.max_block_ms = before
     if again.plans != mine.plans:
         raise RuntimeError("the copied planner planned otherwise: the warm figure is not paired")
-    return (t1 - t) * 1000.0, (t2 - t1) * 1000.0, mine.plans == child_plan.plans
+    return (t1 - t) * 1000.0, cpu * 1000.0, (t2 - t1) * 1000.0, mine.plans == child_plan.plans
 
 
 def _ratios(plan: list[float], child_step: list[float], offline: list[float]) -> dict[str, float]:
@@ -237,8 +247,12 @@ def _ratios(plan: list[float], child_step: list[float], offline: list[float]) ->
         a, b = np.array(xs), np.array(offline)
         for q in (50, 95):
             out[f"{name}_p{q}_ratio"] = round(float(np.percentile(a, q) / np.percentile(b, q)), 3)
-        out[f"{name}_paired_median_ratio"] = round(float(np.median(a / b)), 3)
+        out[f"{name}_paired_median_ratio"] = _paired_ratio(xs, offline)
     return out
+
+
+def _paired_ratio(xs: list[float], ys: list[float]) -> float:
+    return round(float(np.median(np.array(xs) / np.array(ys))), 3)
 
 
 def _paired(e2e: list[float], groups: list[bool | None]) -> dict[str, Any]:

@@ -162,12 +162,13 @@ class StepTiming:
     total_ms: float  # the parent's send -> the plan unpickled in the parent
     to_child_ms: float  # pickle, pipe, the child waking, unpickle: until its step begins
     child_step_ms: float  # ``RhcPlanner.step`` inside the child (what an offline step times)
+    child_step_cpu_ms: float  # the CPU time of that step; the rest it waited for a core
     back_ms: float  # the child's pickle and send, the parent waking, its unpickle
 
 
 def _serve(spec: PlannerSpec, conn: Connection) -> None:
     """Child process: plan every snapshot received until the pipe closes. Each answer is
-    ``(plan or PlannerFailed, step began, step ended)``, stamps for ``StepTiming``."""
+    ``(plan or PlannerFailed, step began, step ended, the step's CPU s)`` for ``StepTiming``."""
     tune_for_planning()
     warm_up(spec)
     planner = spec.build()
@@ -177,13 +178,13 @@ def _serve(spec: PlannerSpec, conn: Connection) -> None:
             snapshot = conn.recv()
         except EOFError:
             return
-        began = time.perf_counter()
+        began, cpu = time.perf_counter(), time.thread_time()
         answer: CyclePlan | PlannerFailed
         try:
             answer = planner.step(snapshot)
         except Exception as exc:  # the parent logs it; this cycle is lost, not the daemon
             answer = PlannerFailed(f"{type(exc).__name__}: {exc}")
-        conn.send((answer, began, time.perf_counter()))
+        conn.send((answer, began, time.perf_counter(), time.thread_time() - cpu))
 
 
 @dataclass
@@ -398,11 +399,12 @@ class PlannerProcess:
             self._replace(child, cycle, "cancelled", None)
             raise
         received = time.perf_counter()
-        answer, began, ended = reply
+        answer, began, ended, cpu_s = reply
         self.last_timing = StepTiming(
             total_ms=(received - t) * 1000.0,
             to_child_ms=(began - t) * 1000.0,
             child_step_ms=(ended - began) * 1000.0,
+            child_step_cpu_ms=cpu_s * 1000.0,
             back_ms=(received - ended) * 1000.0,
         )
         if isinstance(answer, PlannerFailed):
