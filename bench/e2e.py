@@ -29,7 +29,9 @@ the same snapshot again at once (``offline_warm_step``: the same work back to ba
 ``offline_step``: ratios of p50 and p95 and the median of the per-iteration ratios (paired, so
 that the drift of a shared machine's load falls on both alike); ``cpu_ms`` the CPU time of both
 steps (``time.thread_time``), so that a child that works more tells from one that waits longer
-for a core. Prints one JSON document.
+for a core. A step that fails (a timeout on a loaded machine) is listed in ``planner_errors``
+and left out of the figures, and the peer starts afresh as the spare child does. Prints one
+JSON document.
 
 ``--web-client idle|sse|chromium`` also serves the live map (``planner_service.web``) on a free
 loopback port, with no page connected, or one (a separate process reading the event stream, or
@@ -59,7 +61,7 @@ import numpy as np
 from bench.browser import headless_chromium
 from planner_service.config import WebConfig
 from planner_service.demo import SitlProcess, config_for, free_udp_port
-from planner_service.plan_worker import PlannerSpec, warm_up
+from planner_service.plan_worker import PlannerError, PlannerSpec, warm_up
 from planner_service.planning.rhc import CyclePlan, RhcPlanner
 from planner_service.planning.snapshot import Snapshot
 from planner_service.runtime import tune_for_planning
@@ -122,6 +124,7 @@ async def measure(
         child_cpu: list[float] = []
         offline_cpu: list[float] = []
         same_plans = True
+        planner_errors: list[str] = []  # timeouts on a loaded machine, left out of the figures
         # The peer: the same planner in this process, fed the same snapshots in the same order,
         # so that its state (warm start, random stream) and its plans stay the child's.
         spec = PlannerSpec.of(config.planner)
@@ -147,7 +150,14 @@ async def measure(
             for k in range(iterations):
                 t0 = time.perf_counter()
                 snap = service.take_snapshot()
-                cycle = await service.planner.step_async(snap, k)  # exactly as Service._cycle
+                try:
+                    cycle = await service.planner.step_async(snap, k)  # as Service._cycle
+                except PlannerError as exc:  # as a cycle would: nothing uploaded, go on
+                    planner_errors.append(str(exc))
+                    # A new child serves from here on, fresh from the spec, and so does the peer.
+                    offline = spec.build()
+                    await asyncio.sleep(2 * PAUSE_S)
+                    continue
                 t1 = time.perf_counter()
                 timing = service.planner.last_timing
                 assert timing is not None
@@ -207,6 +217,7 @@ async def measure(
         "offline_cold_vs_warm_paired_median_ratio": _paired_ratio(offline_ms, offline_warm_ms),
         "child_vs_offline": _ratios(plan, split["child_step"], offline_ms),
         "same_plans": same_plans,
+        "planner_errors": planner_errors,
         "upload_ms": _stats(upload),
         "set_current_ms": _stats(current),
         "loop_max_block_ms": round(block, 2),

@@ -13,7 +13,7 @@ def test_e2e_plans_each_snapshot_in_the_child_and_offline_alike() -> None:
     assert out["iterations"] == 3
     # The offline planner, fed the same snapshots in the same order, planned what the child did:
     # so the ratios compare the same work.
-    assert out["same_plans"] is True
+    assert out["same_plans"] is True and out["planner_errors"] == []
     split = out["plan_split_ms"]
     assert set(split) == {"to_child", "child_step", "back", "snapshot_and_loop"}
     # The child's step is a part of the plan as the cycle waited for it.
