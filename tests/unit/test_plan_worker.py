@@ -13,8 +13,11 @@ import asyncio
 import multiprocessing as mp
 import os
 import signal
+import socket
+import threading
 import time
 
+import numpy as np
 import pytest
 
 from planner_service.plan_worker import (
@@ -25,6 +28,7 @@ from planner_service.plan_worker import (
     PlannerRestarting,
     PlannerSpec,
     PlannerTimeout,
+    _exchange,
 )
 from planner_service.planning.rhc import RhcPlanner
 
@@ -265,3 +269,31 @@ def test_a_step_abandoned_midway_replaces_the_child_so_no_stale_answer_is_read(p
     finally:
         worker.stop()
     assert planner_children() == []
+
+
+def test_the_loop_reads_a_child_answer_larger_than_the_pipe_holds_in_multiprocessing_framing(
+    snapshot0,  # type: ignore[no-untyped-def]
+):
+    """The parent's non-blocking reader against the child's own ``Connection``: an answer far
+    larger than the socket buffer arrives in many reads, and what the child sent is what the
+    parent gets, after the snapshot went the other way intact."""
+    parent, child = mp.Pipe()
+    big = (np.arange(2_000_000, dtype=np.float64), 1.0, 2.0, 0.5)  # 16 MB
+
+    def serve() -> None:
+        got = child.recv()
+        child.send((got, *big))
+
+    server = threading.Thread(target=serve)
+    server.start()
+    sock = socket.socket(fileno=os.dup(parent.fileno()))
+    sock.setblocking(False)
+    try:
+        echoed, array, *stamps = asyncio.run(_exchange(sock, snapshot0))
+    finally:
+        server.join()
+        sock.close()
+        parent.close()
+        child.close()
+    assert echoed == snapshot0
+    assert np.array_equal(array, big[0]) and stamps == [1.0, 2.0, 0.5]
