@@ -5,15 +5,32 @@
 
 Starts ``uav-sim`` (the paper scenario, real time) as a subprocess and the daemon's ``Service``
 in this process (control socket off), waits until every aircraft has been heard, then N times:
-take one snapshot, plan it in the worker thread, submit the four missions and wait for the four
-MISSION_ACKs. Wall clock with ``time.perf_counter``; the upload tolerance is 0 so that every
-iteration uploads. Figures (ms):
+take one snapshot, plan it as ``Service._cycle`` does (``PlannerProcess.step_async``: the
+planner's child process, whose answer the event loop awaits on the pipe while it goes on serving
+the link), submit the four missions and wait for the four MISSION_ACKs. Wall clock with
+``time.perf_counter``; the upload tolerance is 0 so that every iteration uploads. Figures (ms):
 
 - ``e2e``: snapshot taken -> last of the 4 MISSION_ACK ACCEPTED (plan included);
-- ``plan``: the RHC step alone, in the worker thread;
+- ``plan``: snapshot taken -> plan back on the event loop, what a cycle waits for; split
+  (``plan_split_ms``, ``plan_worker.StepTiming``) into ``to_child`` (pickle, pipe, the child
+  waking), ``child_step`` (``RhcPlanner.step`` inside the child), ``back`` (the answer's
+  pickle, pipe, the loop waking, unpickle) and ``snapshot_and_loop`` (taking the snapshot,
+  and the loop's turn from the answer to the awaiting cycle);
 - ``upload``: plans ready -> last ACCEPTED (MISSION_COUNT .. MISSION_ACK for 4 vehicles at once);
 - ``set_current``: ACCEPTED -> MISSION_CURRENT confirmed, not part of ``e2e``;
-plus the event loop's worst blocking while this ran (and over the iterations alone). Prints one
+plus the event loop's worst blocking while this ran (and over the iterations alone).
+
+The peer, on the same snapshots: a planner built from the same ``PlannerSpec`` in this process,
+fed every iteration's snapshot in the same order, so that its state and its plans stay the
+child's (``same_plans``). After the iteration and the same pause as before the child's plan, it
+plans the snapshot on the loop's thread (``offline_step``), then a copy of it as it was plans
+the same snapshot again at once (``offline_warm_step``: the same work back to back, as
+``bench.planner`` times it). ``child_vs_offline`` gives ``plan`` and ``child_step`` against
+``offline_step``: ratios of p50 and p95 and the median of the per-iteration ratios (paired, so
+that the drift of a shared machine's load falls on both alike); ``cpu_ms`` the CPU time of both
+steps (``time.thread_time``), so that a child that works more tells from one that waits longer
+for a core. A step that fails (a timeout on a loaded machine) is listed in ``planner_errors``
+and left out of the figures, and the peer starts afresh as the spare child does. Prints one
 JSON document.
 
 ``--web-client idle|sse|chromium`` also serves the live map (``planner_service.web``) on a free
@@ -30,6 +47,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import contextlib
+import copy
 import json
 import sys
 import tempfile
@@ -43,13 +61,20 @@ import numpy as np
 from bench.browser import headless_chromium
 from planner_service.config import WebConfig
 from planner_service.demo import SitlProcess, config_for, free_udp_port
-from planner_service.planning.rhc import CyclePlan
+from planner_service.plan_worker import PlannerError, PlannerSpec, warm_up
+from planner_service.planning.rhc import CyclePlan, RhcPlanner
+from planner_service.planning.snapshot import Snapshot
+from planner_service.runtime import tune_for_planning
 from planner_service.service import CycleMetrics, CycleRecord, LoopProbe, Service
 from planner_service.uploader import UploadOutcome
 from planner_service.web.server import LiveMapServer
 from swarm_common.scenario import load_scenario
 
 PAPER = Path(__file__).resolve().parent.parent / "config" / "scenario-paper.yaml"
+PAUSE_S = 0.2
+"""Idle before each plan, the child's and the offline one alike (a daemon idles Δt minus the
+cycle: the plan always starts on caches the rest of the machine had meanwhile)."""
+OFFLINE_SETTLE_S = 0.02
 
 
 def _stats(xs: list[float]) -> dict[str, float]:
@@ -64,7 +89,7 @@ def _stats(xs: list[float]) -> dict[str, float]:
 WEB_CLIENTS = ("none", "idle", "sse", "chromium")
 
 
-def _record(k: int, service: Service, snap: Any, plan: CyclePlan, plan_ms: float,
+def _record(k: int, service: Service, snap: Snapshot, plan: CyclePlan, plan_ms: float,
             outcomes: list[UploadOutcome]) -> CycleRecord:  # fmt: skip
     """What ``Service._cycle`` hands its observers, for this iteration."""
     r = plan.result
@@ -92,8 +117,20 @@ async def measure(
         config = replace(config, planner=replace(config.planner, upload_tolerance_m=0.0))
         sitl = await SitlProcess.start(PAPER, [port], 1.0, profile, Path(tmp) / "t.jsonl", 1)
         service = Service(config, control=False)
-        e2e, plan, upload, current = [], [], [], []
-        loop = asyncio.get_running_loop()
+        e2e, plan, upload, current, offline_ms, offline_warm_ms = [], [], [], [], [], []
+        split: dict[str, list[float]] = {
+            "to_child": [], "child_step": [], "back": [], "snapshot_and_loop": []
+        }  # fmt: skip
+        child_cpu: list[float] = []
+        offline_cpu: list[float] = []
+        same_plans = True
+        planner_errors: list[str] = []  # timeouts on a loaded machine, left out of the figures
+        # The peer: the same planner in this process, fed the same snapshots in the same order,
+        # so that its state (warm start, random stream) and its plans stay the child's.
+        spec = PlannerSpec.of(config.planner)
+        tune_for_planning()
+        warm_up(spec, strict=True)
+        offline = spec.build()
         web: dict[str, Any] = {"client": web_client}
         page: WebPage | None = None
         try:
@@ -103,17 +140,27 @@ async def measure(
                 web["url"] = page.server.url
             while not service.tracks.all_heard():
                 await asyncio.sleep(0.05)
-            # The loop's worst blocking over the iterations alone (the figure above includes the
-            # start: planner processes, a browser starting, on a busy machine).
-            probe = LoopProbe()
-            probing = asyncio.create_task(probe.run(), name="iterations-probe")
+            # The loop's worst blocking over the iterations alone, from the service's own probe
+            # (a second probe would double the loop's wake-ups while the child plans); the start
+            # (planner processes, a browser starting, on a busy machine) is kept apart.
+            block_start = service.probe.max_block_ms
+            service.probe.max_block_ms = 0.0
             groups: list[bool | None] = []  # did the page get the previous iteration's state
             updated: bool | None = None
             for k in range(iterations):
                 t0 = time.perf_counter()
                 snap = service.take_snapshot()
-                cycle = await loop.run_in_executor(service._executor, service.planner.step, snap)
+                try:
+                    cycle = await service.planner.step_async(snap, k)  # as Service._cycle
+                except PlannerError as exc:  # as a cycle would: nothing uploaded, go on
+                    planner_errors.append(str(exc))
+                    # A new child serves from here on, fresh from the spec, and so does the peer.
+                    offline = spec.build()
+                    await asyncio.sleep(2 * PAUSE_S)
+                    continue
                 t1 = time.perf_counter()
+                timing = service.planner.last_timing
+                assert timing is not None
                 jobs, _ = service._submit(k, cycle, time.time())
                 outcomes = await asyncio.gather(*(j.done for j in jobs))
                 t2 = time.perf_counter()
@@ -122,6 +169,11 @@ async def measure(
                 last_ack = max(o.upload_ms for o in outcomes)
                 e2e.append((t1 - t0) * 1000.0 + last_ack)
                 plan.append((t1 - t0) * 1000.0)
+                split["child_step"].append(timing.child_step_ms)
+                child_cpu.append(timing.child_step_cpu_ms)
+                split["to_child"].append(timing.to_child_ms)
+                split["back"].append(timing.back_ms)
+                split["snapshot_and_loop"].append((t1 - t0) * 1000.0 - timing.total_ms)
                 upload.append(last_ack)
                 current.append((t2 - t1) * 1000.0 - last_ack)
                 # What a page costs shows in the next iteration: the message is built, sent and
@@ -132,11 +184,15 @@ async def measure(
                     record = _record(k, service, snap, cycle, (t1 - t0) * 1000.0, outcomes)
                     for observe in service.observers:  # as at the end of a cycle
                         observe(record)
-                await asyncio.sleep(0.2)
-            block = service.probe.max_block_ms
-            probing.cancel()
-            await asyncio.gather(probing, return_exceptions=True)
-            block_iterations = probe.max_block_ms
+                await asyncio.sleep(PAUSE_S)
+                ms, cpu_ms, warm_ms, same = await _offline_step(offline, snap, cycle, service.probe)
+                offline_ms.append(ms)
+                offline_cpu.append(cpu_ms)
+                offline_warm_ms.append(warm_ms)
+                same_plans = same_plans and same
+                await asyncio.sleep(PAUSE_S - OFFLINE_SETTLE_S)
+            block_iterations = service.probe.max_block_ms
+            block = max(block_start, block_iterations)
         finally:
             if page is not None:
                 web.update(await page.close())
@@ -149,12 +205,65 @@ async def measure(
         "iterations": iterations,
         "e2e_ms": _stats(e2e),
         "plan_ms": _stats(plan),
+        "plan_first_ms": round(plan[0], 2),  # the first plan after the child's warm-up
+        "plan_split_ms": {part: _stats(xs) for part, xs in split.items()},
+        "offline_step_ms": _stats(offline_ms),
+        "cpu_ms": {
+            "child_step": _stats(child_cpu),
+            "offline_step": _stats(offline_cpu),
+            "child_vs_offline_paired_median_ratio": _paired_ratio(child_cpu, offline_cpu),
+        },
+        "offline_warm_step_ms": _stats(offline_warm_ms),
+        "offline_cold_vs_warm_paired_median_ratio": _paired_ratio(offline_ms, offline_warm_ms),
+        "child_vs_offline": _ratios(plan, split["child_step"], offline_ms),
+        "same_plans": same_plans,
+        "planner_errors": planner_errors,
         "upload_ms": _stats(upload),
         "set_current_ms": _stats(current),
         "loop_max_block_ms": round(block, 2),
         "loop_max_block_iterations_ms": round(block_iterations, 2),
         "web": web,
     }
+
+
+async def _offline_step(
+    planner: RhcPlanner, snap: Snapshot, child_plan: CyclePlan, probe: LoopProbe
+) -> tuple[float, float, float, bool]:
+    """The offline step of ``snap`` in this process after the pause (ms; and its CPU ms), the
+    same step again at
+    once on a copy of the planner as it was (ms: what a back-to-back loop such as
+    ``bench.planner`` times), and whether it planned what the child did. Both block the event
+    loop, in the pause between iterations, so that nothing competes with them for the GIL; the
+    loop probe is then told to forget that block, which is the bench's, not the daemon's."""
+    before = probe.max_block_ms
+    twin = copy.deepcopy(planner)
+    t, cpu = time.perf_counter(), time.thread_time()
+    mine = planner.step(snap)
+    t1, cpu = time.perf_counter(), time.thread_time() - cpu
+    again = twin.step(snap)
+    t2 = time.perf_counter()
+    await asyncio.sleep(OFFLINE_SETTLE_S)  # the probe's late wake-up after the block
+    probe.max_block_ms = before
+    if again.plans != mine.plans:
+        raise RuntimeError("the copied planner planned otherwise: the warm figure is not paired")
+    return (t1 - t) * 1000.0, cpu * 1000.0, (t2 - t1) * 1000.0, mine.plans == child_plan.plans
+
+
+def _ratios(plan: list[float], child_step: list[float], offline: list[float]) -> dict[str, float]:
+    """The plan as a cycle waits for it, and the step inside the child, each against the
+    offline step of the same snapshot: ratios of the percentiles and the median of the
+    per-iteration ratios (paired: the drift of a shared machine falls on both alike)."""
+    out: dict[str, float] = {}
+    for name, xs in (("plan", plan), ("child_step", child_step)):
+        a, b = np.array(xs), np.array(offline)
+        for q in (50, 95):
+            out[f"{name}_p{q}_ratio"] = round(float(np.percentile(a, q) / np.percentile(b, q)), 3)
+        out[f"{name}_paired_median_ratio"] = _paired_ratio(xs, offline)
+    return out
+
+
+def _paired_ratio(xs: list[float], ys: list[float]) -> float:
+    return round(float(np.median(np.array(xs) / np.array(ys))), 3)
 
 
 def _paired(e2e: list[float], groups: list[bool | None]) -> dict[str, Any]:

@@ -9,11 +9,15 @@ to be slow.
 
 from __future__ import annotations
 
+import asyncio
 import multiprocessing as mp
 import os
 import signal
+import socket
+import threading
 import time
 
+import numpy as np
 import pytest
 
 from planner_service.plan_worker import (
@@ -24,6 +28,7 @@ from planner_service.plan_worker import (
     PlannerRestarting,
     PlannerSpec,
     PlannerTimeout,
+    _exchange,
 )
 from planner_service.planning.rhc import RhcPlanner
 
@@ -56,9 +61,19 @@ def test_child_process_plans_the_same_as_in_process(paper, snapshot0):  # type: 
     try:
         assert worker.state == "running" and worker.spare_ready
         assert worker.pid is not None and worker.spare_pid not in (None, worker.pid)
+        assert worker.last_timing is None
         assert worker.step(snapshot0).plans == here.step(snapshot0).plans
         # The child keeps its state (the warm start) between calls, as the local one does.
+        t = time.perf_counter()
         assert worker.step(snapshot0).plans == here.step(snapshot0).plans
+        wall_ms = (time.perf_counter() - t) * 1000.0
+        # The child's stamps are on the parent's clock: each leg is positive and they add up
+        # to no more than the parent saw (which includes the local plan after it).
+        timing = worker.last_timing
+        assert timing is not None
+        assert timing.to_child_ms > 0 and timing.child_step_ms > 0 and timing.back_ms > 0
+        assert timing.total_ms < wall_ms
+        assert 0 < timing.child_step_cpu_ms <= timing.child_step_ms  # one thread's CPU time
     finally:
         worker.stop()
     assert worker.pid is None and worker.state == "stopped"
@@ -226,3 +241,59 @@ def test_stop_during_a_start_ends_it_and_leaves_no_process(paper, snapshot0):  #
     assert time.monotonic() - t < SLACK_S
     assert worker.state == "stopped" and worker.pid is None and worker.pids == ()
     assert planner_children() == []
+
+
+def test_a_step_abandoned_midway_replaces_the_child_so_no_stale_answer_is_read(paper, snapshot0):  # type: ignore[no-untyped-def]
+    worker = PlannerProcess(spec_of(paper), timeout_s=30.0)
+    worker.start()
+    try:
+        old = worker.pid
+        assert old is not None
+        os.kill(old, signal.SIGSTOP)  # it holds the snapshot; its answer would come later
+
+        async def abandon() -> None:
+            task = asyncio.create_task(worker.step_async(snapshot0, cycle=1))
+            await asyncio.sleep(0.05)  # sent, and waiting for the answer
+            task.cancel()
+            with pytest.raises(asyncio.CancelledError):
+                await task
+
+        asyncio.run(abandon())
+        st = worker.stats
+        assert (st.restarts, st.timeouts, st.crashes) == (1, 0, 0)
+        assert st.last_restart is not None and st.last_restart.reason == "cancelled"
+        assert worker.pid not in (None, old) and old not in worker.pids
+        # The spare answers this snapshot, as a fresh planner does (it never planned before).
+        here = RhcPlanner(paper.rules, paper.planner, paper.speed_mps, paper.area_half_width_km, 7)
+        assert worker.step(snapshot0, cycle=2).plans == here.step(snapshot0).plans
+    finally:
+        worker.stop()
+    assert planner_children() == []
+
+
+def test_the_loop_reads_a_child_answer_larger_than_the_pipe_holds_in_multiprocessing_framing(
+    snapshot0,  # type: ignore[no-untyped-def]
+):
+    """The parent's non-blocking reader against the child's own ``Connection``: an answer far
+    larger than the socket buffer arrives in many reads, and what the child sent is what the
+    parent gets, after the snapshot went the other way intact."""
+    parent, child = mp.Pipe()
+    big = (np.arange(2_000_000, dtype=np.float64), 1.0, 2.0, 0.5)  # 16 MB
+
+    def serve() -> None:
+        got = child.recv()
+        child.send((got, *big))
+
+    server = threading.Thread(target=serve)
+    server.start()
+    sock = socket.socket(fileno=os.dup(parent.fileno()))
+    sock.setblocking(False)
+    try:
+        echoed, array, *stamps = asyncio.run(_exchange(sock, snapshot0))
+    finally:
+        server.join()
+        sock.close()
+        parent.close()
+        child.close()
+    assert echoed == snapshot0
+    assert np.array_equal(array, big[0]) and stamps == [1.0, 2.0, 0.5]
