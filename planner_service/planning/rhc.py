@@ -403,6 +403,14 @@ class RhcPlanner:
             else None
         )  # fmt: skip
 
+    def __getstate__(self) -> dict[str, object]:
+        """Copies (a benchmark's twin of the planner) get a kernel thread of their own."""
+        return {k: v for k, v in self.__dict__.items() if k != "pool"}
+
+    def __setstate__(self, state: dict[str, object]) -> None:
+        self.__dict__.update(state)
+        self.pool = ThreadPoolExecutor(1, "cost") if self.params.threads > 1 else None
+
     def assign(self, snapshot: Snapshot) -> tuple[Snapshot, Assignment | None]:
         """Under auto, the snapshot with this cycle's assignment (``assignment.py``)."""
         if self.assigner is None:

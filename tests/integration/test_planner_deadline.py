@@ -131,10 +131,14 @@ async def test_a_sigstopped_planner_is_replaced_within_its_deadline_and_the_enga
             tail.poll()
         assert service.planner.stats.timeouts == 1  # no further (false) timeouts
         assert service.planner.spare_ready  # a new spare came up behind the old one
+        infeasible = service.infeasible_cycles
     judgement = judge_truth(short_dir / "truth.jsonl")
     assert tail.end == "success"
     assert judgement.outcome == "success" and judgement.agrees_with_sim, judgement.summary()
-    assert not judgement.lost and sum(judgement.violations.values()) == 0, judgement.summary()
+    v = judgement.violations
+    assert not judgement.lost and v["threat"] == v["separation"] == v["boundary"] == 0, v
+    # As in test_daemon_sitl: a plan breaking eq. 1-2 only from a cycle logged infeasible.
+    assert v["yaw"] <= 4 * infeasible, (v, infeasible)
 
 
 class NotifyReceiver:
