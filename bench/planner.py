@@ -423,7 +423,7 @@ def nvn_stage(scenario: Scenario, params: PlannerParams, config: BenchConfig) ->
         layout = tiled_layout(n, scenario)
         runs_by: dict[str, list[OwnRun]] = {}
         for planner in NVN_PLANNERS:
-            chosen = replace(params, decompose=planner == "decomposed")
+            chosen = replace(params, decompose=planner == "decomposed", decompose_min_uavs=1)
             seeds = config.nvn_seeds
             if planner == "joint" and n > config.nvn_joint_full_max:
                 seeds = min(seeds, config.nvn_joint_large_seeds)

@@ -47,6 +47,7 @@ planner:                  # Table 2 and the decisions of DESIGN.md
   d_near: 10.0            # per mille of offset_bound_km, RMS over waypoints: 100 m here (firefly.py)
   offset_bound_km: 10.0
   weights: [0.2, 0.2, 0.3, 0.3]
-  decompose: true         # independent subproblems searched apart (planning/decompose.py)
+  decompose: true         # independent subproblems searched apart (planning/decompose.py) ...
+  decompose_min_uavs: 17  # ... in cycles planning at least this many UAVs (joint below)
   deadline_fraction: 0.5  # the daemon's searches stop by this fraction of dt_s (anytime)
   threads: 2              # the cost kernel on two threads (the same results)

@@ -106,9 +106,12 @@ class PlannerParams:
     holding_margin_km: float = 2.0  # holding points are kept this far inside the area
     warm_start: bool = True
     # Independent subproblems (UAVs that cannot meet within the look-ahead) are searched apart,
-    # each with a budget scaled to its dimension (planning/decompose.py); false: one joint
-    # search at Table 2's budget, as in the paper.
+    # each with a budget scaled to its dimension (planning/decompose.py), in cycles that plan at
+    # least decompose_min_uavs UAVs; below it, and with false, one joint search at Table 2's
+    # budget, as in the paper. Joint below 17: on the 20-scenario corpus (2-7 UAVs) the split
+    # flew one pair to 0.86 km where the joint search kept 1.10 km (docs/reliability.md).
     decompose: bool = True
+    decompose_min_uavs: int = 17
     # The daemon's cycle is anytime: its searches stop by this fraction of Δt (wall clock) and
     # the best plans found by then are taken (``cut short`` in the log and in status). Offline
     # runs (simulate, replay, benchmarks) plan to the full budget, reproducibly.
@@ -330,6 +333,7 @@ def _read_planner(f: Fields) -> PlannerParams:
         holding_margin_km=f.number("holding_margin_km", d.holding_margin_km, lo=0.0),
         warm_start=f.boolean("warm_start", d.warm_start),
         decompose=f.boolean("decompose", d.decompose),
+        decompose_min_uavs=f.integer("decompose_min_uavs", d.decompose_min_uavs, lo=1),
         deadline_fraction=f.number(
             "deadline_fraction", d.deadline_fraction, lo=0.0, lo_open=True, hi=1.0
         ),

@@ -478,7 +478,7 @@ class RhcPlanner:
         m = problem.frame.m
         sizes = sorted({len(g) for g in groups})
         buckets = [[i for i, g in enumerate(groups) if len(g) == size] for size in sizes]
-        weights = [self._settings_for(size * m).evaluations * len(b)
+        weights = [self._settings_for(size * m, len(planned)).evaluations * len(b)
                    for size, b in zip(sizes, buckets, strict=True)]  # fmt: skip
         out: dict[int, tuple[HorizonProblem, OptimResult]] = {}
         for n_bucket, bucket in enumerate(buckets):
@@ -513,7 +513,7 @@ class RhcPlanner:
 
         split = [None if seeds is None else seeds[:, i * dim : (i + 1) * dim]
                  for i in range(len(groups))]  # fmt: skip
-        optimizer = FireflyOptimizer(self._settings_for(dim))
+        optimizer = FireflyOptimizer(self._settings_for(dim, len(planned)))
         bound = problem.offset_bound_km
         results = optimizer.minimize_many(
             objective, [dim] * len(groups), bound, self.rng, split, deadline, clock.cap()
@@ -533,15 +533,18 @@ class RhcPlanner:
         return build_problem(snapshot, planned, self.rules, self.params, self.speed_kmps,
                              self.area_half_width_km, self.turn_rate_dps, holding)  # fmt: skip
 
+    def _decomposes(self, n_uavs: int) -> bool:
+        return self.params.decompose and n_uavs >= self.params.decompose_min_uavs
+
     def _groups(self, problem: HorizonProblem) -> tuple[np.ndarray, ...]:
-        if not self.params.decompose:
+        if not self._decomposes(problem.n_uavs):
             return (np.arange(problem.n_uavs),)
         return interaction_groups(problem)
 
-    def _settings_for(self, dimension: int) -> FireflySettings:
+    def _settings_for(self, dimension: int, n_planned: int) -> FireflySettings:
         """The search budget of a (sub)problem: Table 2's, or scaled to its dimension."""
         base = self.optimizer.settings
-        if not self.params.decompose:
+        if not self._decomposes(n_planned):
             return base
         return group_settings(base, dimension, self.params.waypoints)
 

@@ -20,7 +20,7 @@ from tests.unit.test_cost import problem
 
 
 def planner(scenario, area_km, seed=3, **kw):
-    params = replace(scenario.planner, **kw)
+    params = replace(scenario.planner, **{"decompose_min_uavs": 1, **kw})
     return RhcPlanner(scenario.rules, params, scenario.speed_mps, area_km, seed=seed)
 
 
@@ -73,6 +73,8 @@ def test_decomposed_optimum_is_no_worse_than_the_joint_one_on_the_4v4(paper, sna
                     iterations=500).step(snapshot0)  # fmt: skip
     split = planner(paper, paper.area_half_width_km).step(snapshot0)
     assert split.groups == (1, 1, 1, 1) and joint.groups == (4,)
+    default = RhcPlanner(paper.rules, paper.planner, paper.speed_mps, paper.area_half_width_km, 3)
+    assert default.step(snapshot0).groups == (4,)  # 4 UAVs: joint, below decompose_min_uavs
     assert split.feasible and joint.feasible
     assert split.result is not None and joint.result is not None
     assert split.result.cost <= joint.result.cost * 1.005
