@@ -86,15 +86,14 @@ class CyclePlan:
     assignment: Assignment | None = None  # under auto: who hunts whom this cycle, and why
     groups: tuple[int, ...] = ()  # UAVs in each independent subproblem (``decompose``)
     searches: tuple[int, ...] = ()  # iterations each search ran, in order (``SearchClock``)
+    # The deadline stopped a search of this cycle (any: one not taken moved the random stream
+    # too) before its budget: the best plans found by then.
+    cut_short: bool = False
 
     @property
     def feasible(self) -> bool:
         return self.result is None or self.result.feasible
 
-    @property
-    def cut_short(self) -> bool:
-        """The deadline stopped a search before its budget: the best plan found by then."""
-        return self.result is not None and self.result.cut_short
 
 
 @dataclass
@@ -106,6 +105,11 @@ class SearchClock:
     deadline: float | None = None
     caps: tuple[int, ...] | None = None
     ran: list[int] = field(default_factory=list)
+    cut: bool = False  # a search stopped before its budget
+
+    def record(self, result: OptimResult) -> None:
+        self.ran.append(result.iterations)
+        self.cut = self.cut or result.cut_short
 
     def share(self, weights: Sequence[int]) -> float | None:
         """The next search's deadline: the time left, shared in proportion to the budgets of
@@ -438,7 +442,8 @@ class RhcPlanner:
         snapshot, assignment = self.assign(snapshot)
         clock = SearchClock(deadline, caps)
         plan = self._step(snapshot, clock)
-        return replace(plan, assignment=assignment, searches=tuple(clock.ran))
+        return replace(plan, assignment=assignment, searches=tuple(clock.ran),
+                       cut_short=clock.cut)  # fmt: skip
 
     def _step(self, snapshot: Snapshot, clock: SearchClock) -> CyclePlan:
         planned = self.planned_uavs(snapshot)
@@ -518,7 +523,7 @@ class RhcPlanner:
         results = optimizer.minimize_many(
             objective, [dim] * len(groups), bound, self.rng, split, deadline, clock.cap()
         )
-        clock.ran.append(results[0].iterations)
+        clock.record(results[0])
         solved = []
         for g, result, start in zip(groups, results, split, strict=True):
             part = subproblem(problem, g)
@@ -582,7 +587,7 @@ class RhcPlanner:
                 objective, m, problem.offset_bound_km, self.rng, initial=np.stack(starts),
                 deadline=deadline, iterations=clock.cap(),
             )
-            clock.ran.append(polished.iterations)
+            clock.record(polished)
             evaluations += polished.evaluations
             cut_short = cut_short or polished.cut_short
             best[block] = polished.x
