@@ -1,18 +1,19 @@
 """One cycle's problem split where UAVs cannot interact (large swarms), and put back together.
 
-The swarm couples only through pairs of planned UAVs: eq. 6's separation constraint and eq. 13's
-spread cost, both over the pairs the separation broad phase keeps (``HorizonProblem.pairs``:
-two UAVs now further apart than d_min + 2 V H cannot close to d_min within the look-ahead H,
-whatever the plan). Every other term of eq. 9 and every other constraint is a sum over UAVs of
-what that UAV's own path does (its turns and segments, the discs, the fixed tracks, the area).
-So over the connected components g of the pair graph
+The swarm couples only through pairs of planned UAVs: eq. 6's separation constraint, over the
+pairs the separation broad phase keeps (``HorizonProblem.pairs``: two UAVs now further apart
+than d_min + 2 V H cannot close to d_min within the look-ahead H, whatever the plan), and eq.
+13's spread cost, over every pair. Every other term of eq. 9 and every other constraint is a sum
+over UAVs of what that UAV's own path does (its turns and segments, the discs, the fixed tracks,
+the area). So over the connected components g of the broad phase's pair graph, tier by tier
 
-    F = Σ_g F_g   and, tier by tier,   V = Σ_g V_g,
+    V = Σ_g V_g   and   F = Σ_g F_g + w_d Σ_{v, u in different components} Σ_i d_min / d_vui:
 
-and each component is a problem of its own: the plan made of each component's optimum is the
-joint optimum (exact; nothing is approximated). A component is searched alone, in D_g = N_g m
-dimensions instead of D = N m, with its own ranking, so one UAV's unavoidable threat no longer
-decides the selection of every other UAV's offsets.
+every constraint splits exactly, and the cost up to eq. 13's terms between UAVs that cannot
+meet within the look-ahead (a soft incentive to spread, small at 13 km and more), which the
+components leave out. A component is searched alone, in D_g = N_g m dimensions instead of
+D = N m, with its own ranking, so one UAV's unavoidable threat no longer decides the selection
+of every other UAV's offsets.
 
 Budget. Table 2's budget (n fireflies, t_max iterations) is the paper's for its 4 UAVs, D = 16.
 A component of dimension D_g gets n_g = n s fireflies with s = sqrt(D_g / 16), never fewer than

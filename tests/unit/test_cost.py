@@ -480,12 +480,8 @@ def reference(p: HorizonProblem, offsets: np.ndarray) -> dict[str, float]:
                     near = min(near, _window(va, da, ta, i, fv, fd, ft, j, lo, hi) - ba(i))
             out["separation"] += max(lim.min_separation_km - near, 0.0)
             out["min_separation_km"] = min(out["min_separation_km"], near)
-    reach = lim.min_separation_km + 2.0 * speed * p.lookahead_s
     for a in range(p.n_uavs):
         for b in range(a + 1, p.n_uavs):
-            apart = math.dist(p.frame.origin[a], p.frame.origin[b])
-            if p.separation == "time_sync" and apart > reach:
-                continue  # eq. 13 spreads only the pairs that can meet within the look-ahead
             for i in range(1, min(int(used[a]), int(used[b])) + 1):
                 dd = max(math.dist(pts[a, i], pts[b, i]), 1e-9)
                 out["separation_cost"] += 2 * w_sep * lim.min_separation_km / dd

@@ -45,9 +45,11 @@ def test_groups_are_the_components_of_the_pairs_that_can_meet():
 
 def test_the_split_is_exact_cost_and_every_tier_add_up(paper):
     """On the 16 v 16 tiled layout (groups of up to 4), for random plans: the whole problem's
-    cost and tiers equal the sums over its groups' subproblems, and the groups searched side by
-    side on their union keep each its own."""
-    p = posed(paper, tiled_layout(16, paper))
+    tiers equal the sums over its groups' subproblems, and so does its cost once eq. 13's terms
+    between groups (UAVs that cannot meet) are left out (w_d = 0 here; with it, the whole costs
+    more); the groups searched side by side on their union keep each its own."""
+    spread = posed(paper, tiled_layout(16, paper))
+    p = replace(spread, weights=(*spread.weights[:3], 0.0), cache={})
     groups = interaction_groups(p)
     assert len(groups) > 1 and max(len(g) for g in groups) > 1
     rng = np.random.default_rng(0)
@@ -57,6 +59,8 @@ def test_the_split_is_exact_cost_and_every_tier_add_up(paper):
     np.testing.assert_allclose(whole.cost, sum(e.cost for e in parts), rtol=1e-5)
     np.testing.assert_allclose(whole.violation, sum(e.violation for e in parts), rtol=1e-5,
                                atol=1e-6)  # fmt: skip
+    extra = evaluate(spread, x).cost - whole.cost
+    assert np.all(extra >= 0.0) and np.any(extra > 0.0)
     union = np.concatenate(groups)
     local = np.concatenate([np.full(len(g), i) for i, g in enumerate(groups)])
     side = evaluate_groups(subproblem(p, union, group_of=local), x[:, union])
