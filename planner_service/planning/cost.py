@@ -73,8 +73,10 @@ __all__ = [
 
 TINY = 1e-9
 BIG = float(flight.BIG)
-MIN_HALF_POPULATION = 16
-"""Below this many candidates a half, a second thread costs more than it saves."""
+MIN_SPLIT_WORK = 2000
+"""UAV-candidates (planned UAVs x population) of one call below which a second thread costs
+more than it saves: the paper's 4 x 100 took 1.24x as long on two (the hand-off per call),
+40 x 100 (the 64 v 64 layout's components of 4, side by side) 0.87x."""
 
 
 @dataclass(frozen=True)
@@ -261,7 +263,7 @@ class CostModel:
         thread (the kernel releases the GIL): the same rows, on two cores."""
         offsets = np.asarray(offsets)
         n = offsets.shape[0]
-        if pool is None or n < 2 * MIN_HALF_POPULATION:
+        if pool is None or n < 2 or n * self.p.n_uavs < MIN_SPLIT_WORK:
             return self._rows(offsets, 0)
         half = n // 2
         first = pool.submit(self._rows, offsets[:half], 1)

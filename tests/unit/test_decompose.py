@@ -146,7 +146,7 @@ def test_two_kernel_threads_give_the_same_rows_bit_for_bit(paper):
     from concurrent.futures import ThreadPoolExecutor
 
     p = posed(paper, tiled_layout(16, paper))
-    x = np.random.default_rng(5).uniform(-8.0, 8.0, size=(100, p.n_uavs, p.frame.m))
+    x = np.random.default_rng(5).uniform(-8.0, 8.0, size=(200, p.n_uavs, p.frame.m))
     one = evaluate_groups(p, x)
     with ThreadPoolExecutor(1) as pool:
         two = evaluate_groups(p, x, pool)
