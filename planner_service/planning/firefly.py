@@ -129,19 +129,22 @@ def normalised_sq_distances(u: FloatArray, dims: np.ndarray | None = None) -> Fl
     b_j = (u_j, 1, |u_j|²), a_i · b_j is the whole of it. In float32: the distances only choose
     whom to follow and how far, and flag crowding; the positions themselves stay in float64.
     """
-    if u.ndim == 2:
-        return normalised_sq_distances(u[None])[0]
-    g, n, d = u.shape
-    scale = (1.0 / (np.full(g, d) if dims is None else np.asarray(dims))).astype(np.float32)
-    sq_norm = np.einsum("gij,gij->gi", u, u)
-    a = np.empty((g, n, d + 2), dtype=np.float32)
-    np.multiply(u, -2.0 * scale[:, None, None], out=a[..., :d], casting="same_kind")
-    np.multiply(sq_norm, scale[:, None], out=a[..., d], casting="same_kind")
-    a[..., d + 1] = scale[:, None]
-    b_t = np.empty((g, d + 2, n), dtype=np.float32)
-    b_t[:, :d] = u.transpose(0, 2, 1)
-    b_t[:, d] = 1.0
-    b_t[:, d + 1] = sq_norm
+    d = u.shape[-1]
+    if dims is None or u.ndim == 2:
+        scale: FloatArray | float = 1.0 / (d if dims is None else float(np.asarray(dims)[0]))
+        norm_scale: FloatArray | float = scale
+    else:
+        per = (1.0 / np.asarray(dims, dtype=float)).astype(np.float32)
+        scale, norm_scale = per[:, None, None], per[:, None]
+    sq_norm = np.einsum("...ij,...ij->...i", u, u)
+    a = np.empty((*u.shape[:-1], d + 2), dtype=np.float32)
+    np.multiply(u, -2.0 * scale, out=a[..., :d], casting="same_kind")
+    np.multiply(sq_norm, norm_scale, out=a[..., d], casting="same_kind")
+    a[..., d + 1] = norm_scale
+    b_t = np.empty((*u.shape[:-2], d + 2, u.shape[-2]), dtype=np.float32)
+    b_t[..., :d, :] = np.swapaxes(u, -1, -2)
+    b_t[..., d, :] = 1.0
+    b_t[..., d + 1, :] = sq_norm
     d2 = a @ b_t
     np.maximum(d2, 0.0, out=d2)  # rounding can leave -1e-8 where u_i = u_j
     return d2
@@ -157,7 +160,7 @@ def crowded_subgroups(sq_dist: FloatArray, d_near: float, fraction: float) -> np
     limit = n * fraction
     # Every firefly is within d_near of itself: count the others only. A crowded firefly alone
     # has more than n·C near pairs, so few near pairs in all settles it without the row sums.
-    itself = near[:, np.arange(n), np.arange(n)]
+    itself = near.reshape(g, n * n)[:, :: n + 1]
     if np.count_nonzero(near) - np.count_nonzero(itself) <= limit:
         return np.zeros((g, n), dtype=bool)
     # Counted by products with float32 0/1 (exact up to 2^24): faster than reductions.
@@ -168,16 +171,16 @@ def crowded_subgroups(sq_dist: FloatArray, d_near: float, fraction: float) -> np
     return crowded | ((crowded.astype(np.float32)[:, None, :] @ adjacent)[:, 0, :] > 0.0)
 
 
-def _keys(cost: FloatArray, violation: FloatArray, index: np.ndarray) -> FloatArray:
-    """Each search's candidate ``index`` (G,) as its rank key: (tiers + 1, G), the tiers in
-    order, then the cost."""
-    searches = np.arange(cost.shape[0])
-    return np.concatenate([violation[:, searches, index], cost[None, searches, index]])
+def _keys(cost: FloatArray, violation: FloatArray) -> FloatArray:
+    """Every candidate's rank key: (tiers + 1, G, n), the tiers in order, then the cost."""
+    return np.concatenate((violation, cost[None]))
 
 
 def _less(a: FloatArray, b: FloatArray) -> np.ndarray:
     """Key a before key b, per search (columns of (tiers + 1, G) keys): lexicographic, decided
     by the first row where they differ."""
+    if a.shape[1] == 1:  # one search: as tuples, without the array calls
+        return np.array([a[:, 0].tolist() < b[:, 0].tolist()])
     differ = a != b
     first = differ.argmax(axis=0)
     columns = np.arange(a.shape[1])
@@ -247,16 +250,19 @@ class FireflyOptimizer:
                 clipped = np.clip(np.asarray(seeds, dtype=float)[:n] / bound, -1.0, 1.0)
                 u[i, : len(clipped), : dims[i]] = clipped
         cost, viol = objective(u * bound)
+        keys = _keys(cost, viol)
         evaluations = n
         order = deb_order(cost, viol)
         searches = np.arange(g)
         best_u = u[searches, order[:, 0]].copy()
-        best_key = _keys(cost, viol, order[:, 0])
+        best_key = keys[:, searches, order[:, 0]]
         history = [best_key.copy()]
         d_near_unit = s.d_near / 1000.0  # r_ij is already relative to the bound
         reinitialised = np.zeros(g, dtype=int)
-        diagonal = np.arange(n)
-        across, along = searches[:, None], diagonal[None, :]  # index (G, n) by [across, along]
+        # Flat indices into (G, n, n) and (G, n) arrays: row (g, i) of each, and each search.
+        rows_flat = (searches[:, None] * n + np.arange(n)[None, :]) * n
+        firefly_flat = searches[:, None] * n
+        padded = bool((dims < width).any())  # some searches leave columns unused
         # ln I_i0 by rank, in float32 like the distances it is compared with.
         log_light_by_rank = np.broadcast_to(
             np.log(brightness(np.arange(n))).astype(np.float32), (g, n)
@@ -268,9 +274,10 @@ class FireflyOptimizer:
             if deadline is not None and time.monotonic() >= deadline:
                 done = k
                 break
-            log_light[across, order] = log_light_by_rank
+            log_light.put(firefly_flat + order, log_light_by_rank)
             elite = order[:, 0]
-            sq = normalised_sq_distances(u, dims)
+            sq = normalised_sq_distances(u[0], dims)[None] if g == 1 else (
+                normalised_sq_distances(u, dims))  # fmt: skip
             # 4.2.1 on the positions the last location update produced: crowded subgroups
             # are re-drawn now, evaluated with this iteration's moves, and join the next
             # attraction round (the elite is never re-drawn).
@@ -285,16 +292,18 @@ class FireflyOptimizer:
             if s.gamma != 1.0:
                 score *= np.float32(s.gamma)
             np.subtract(log_light[:, None, :], score, out=score)  # row i: ln I_j - γ r_ij
-            score[:, diagonal, diagonal] = -np.inf  # nobody follows itself
+            score.reshape(g, n * n)[:, :: n + 1] = -np.inf  # nobody follows itself
             j = score.argmax(axis=2)
-            attracted = score[across, along, j] > log_light
-            beta = np.exp(sq[across, along, j] * neg_gamma)
+            followed = rows_flat + j
+            attracted = score.take(followed) > log_light
+            beta = np.exp(sq.take(followed) * neg_gamma)
             if s.beta0 != 1.0:
                 beta *= np.float32(s.beta0)  # eq. 17
             # One draw per coordinate serves both moves, since a firefly makes only one of
             # them: S^k of eq. 18 where it is attracted, λ = 2 draw - 1 of eq. 15 where not.
             draw = rng.random((g, n, width))
-            new_u = u[across, j]
+            new_u = u.reshape(g * n, width).take((firefly_flat + j).ravel(), axis=0)
+            new_u = new_u.reshape(g, n, width)
             new_u -= u
             if s.variant == "ifa":
                 new_u *= draw
@@ -306,7 +315,7 @@ class FireflyOptimizer:
             new_u[alone] = u[alone] + ((2.0 * alpha) * draw[alone] - alpha)
             np.minimum(new_u, 1.0, out=new_u)
             np.maximum(new_u, -1.0, out=new_u)
-            if alone.any():
+            if padded and alone.any():
                 new_u *= real[:, None, :]  # the walk moved the columns a search does not use
             count = int(np.count_nonzero(redraw))
             if count:
@@ -314,16 +323,18 @@ class FireflyOptimizer:
                 new_u[redraw] = rng.uniform(-1.0, 1.0, size=(count, width)) * real[rows]
                 reinitialised += np.bincount(rows, minlength=g)
             new_cost, new_viol = objective(new_u * bound)
+            new_keys = _keys(new_cost, new_viol)
             evaluations += n
             # The elite keeps its place unless its own trial move is better (elitism).
-            keep = ~_less(_keys(new_cost, new_viol, elite), _keys(cost, viol, elite))
+            keep = ~_less(new_keys[:, searches, elite], keys[:, searches, elite])
             if keep.any():
                 at, e = searches[keep], elite[keep]
                 new_u[at, e], new_cost[at, e] = u[at, e], cost[at, e]
                 new_viol[:, at, e] = viol[:, at, e]
-            u, cost, viol = new_u, new_cost, new_viol
+                new_keys[:, at, e] = keys[:, at, e]
+            u, cost, viol, keys = new_u, new_cost, new_viol, new_keys
             order = deb_order(cost, viol)
-            top = _keys(cost, viol, order[:, 0])
+            top = keys[:, searches, order[:, 0]]
             better = _less(top, best_key)
             if better.any():
                 best_u[better] = u[searches[better], order[better, 0]]
