@@ -73,7 +73,9 @@ def test_child_process_plans_the_same_as_in_process(paper, snapshot0):  # type: 
         assert timing is not None
         assert timing.to_child_ms > 0 and timing.child_step_ms > 0 and timing.back_ms > 0
         assert timing.total_ms < wall_ms
-        assert 0 < timing.child_step_cpu_ms <= timing.child_step_ms  # one thread's CPU time
+        # One thread's CPU time, at most its wall time: thread_time and perf_counter are two
+        # clocks, read one after the other, so allow them 1 ms (CI saw CPU 4 us above wall).
+        assert 0 < timing.child_step_cpu_ms <= timing.child_step_ms + 1.0
     finally:
         worker.stop()
     assert worker.pid is None and worker.state == "stopped"
