@@ -30,7 +30,7 @@ import numpy as np
 
 from planner_service.planning import flight, terms
 from planner_service.planning.equal_step import FloatArray
-from planner_service.planning.flight import fly, sample_positions
+from planner_service.planning.flight import fly, sample_positions, turn_chords
 from planner_service.planning.problem import (
     N_TIERS,
     DiscLists,
@@ -166,7 +166,8 @@ def evaluate_rows(
     """Fly every candidate, run every term into ``rows`` (N_ROWS, G, n), then eq. 9's sum and
     the tiers of each subproblem g (``group[v]``: UAV v's)."""
     vx, vy, dur, t0, head_x, head_y, bulge, reach, sweep, judged = scratch[:10]
-    lines, nearest, first, sample_x, sample_y, sample_pad, legs = scratch[10:]
+    lines, nearest, first, sample_x, sample_y, sample_pad, legs = scratch[10:17]
+    clear_x, clear_y, clear_dur, clear_t0, clear_pad = scratch[17:]
     fly(y, uav, stations, k, vx, vy, dur, t0, head_x, head_y, bulge, reach, sweep, judged, legs)
     rows[:] = 0
     for r in MIN_ROWS:
@@ -179,9 +180,11 @@ def evaluate_rows(
     if same_index:  # the paper's eq. 6 between planned UAVs; fixed tracks at equal time
         same_index_separation_term(vx, vy, uav, pairs, k, group, rows, nearest)
         pairs = pairs[:0]
-    piece_lines(vx, vy, dur, t0, lines)
-    separation_term(lines, dur, t0, bulge, pairs, fixed_pairs, fixed_lines, k, group, rows,
-                    nearest)  # fmt: skip
+    turn_chords(vx, vy, dur, t0, head_x, head_y, sweep, bulge, k, clear_x, clear_y, clear_dur,
+                clear_t0, clear_pad)  # fmt: skip
+    piece_lines(clear_x, clear_y, clear_dur, clear_t0, lines)
+    separation_term(lines, clear_dur, clear_t0, clear_pad, pairs, fixed_pairs, fixed_lines, k,
+                    group, rows, nearest)  # fmt: skip
     spacing_term(vx, vy, uav, spacing_pairs, k, group, rows)
     yaw_term(vx, vy, uav, k, group, rows)
     segment_term(vx, vy, dur, uav, k, group, rows)
@@ -236,6 +239,7 @@ class CostModel:
             m, n_uavs, dt = self.p.frame.m, self.p.n_uavs, self.dtype
             steps = int(self.p.escape_s)
             q, s = flight.vertex_count(m), flight.piece_count(m)
+            qc = flight.clearance_vertex_count(m)
             buffers = (
                 np.zeros((q, n_uavs, n), dt),  # vx
                 np.zeros((q, n_uavs, n), dt),  # vy
@@ -247,11 +251,16 @@ class CostModel:
                 np.zeros((n_uavs, n), dt),  # reach
                 np.zeros((m + 1, n_uavs, n), dt),  # sweep
                 np.zeros((n_uavs, n), dt),  # judged
-                np.zeros((4, s, n_uavs, n), dt),  # lines
+                np.zeros((4, qc - 1, n_uavs, n), dt),  # lines of the clearance pieces
                 np.zeros(n, dt),  # nearest
                 np.zeros(n, dt),  # first
                 *(np.zeros((steps, n_uavs, n), dt) for _ in range(3)),  # the escape samples
                 np.zeros((flight.LEG_ROWS, n), dt),  # fly's per-leg results
+                np.zeros((qc, n_uavs, n), dt),  # the clearance pieces' vertices x
+                np.zeros((qc, n_uavs, n), dt),  # y
+                np.zeros((qc - 1, n_uavs, n), dt),  # their durations
+                np.zeros((qc - 1, n_uavs, n), dt),  # start times
+                np.zeros((qc - 1, n_uavs, n), dt),  # pads
             )
             self._scratch[(n, slot)] = (buffers, np.zeros((N_ROWS, self.n_groups, n), dt))
         return self._scratch[(n, slot)]

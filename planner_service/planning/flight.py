@@ -290,6 +290,78 @@ def _strike_times(
             judged[v, c] = min(judged[v, c], at + after) if hit else judged[v, c]
 
 
+TURN_CHORDS = 4
+"""Chords a wide arc is judged as for the clearance between two moving aircraft (separation):
+an arc's chord less its bulge R (1 - cos(sweep / 2)) is 0.87 km short of the flight through a
+reversal, and two UAVs that both turn each lose that; in four chords it is 65 m."""
+SPLIT_SWEEP_RAD = _f32(math.radians(45.0))
+"""An arc narrower than this stays one chord (its bulge at most 73 m, a reversal's in four):
+the later legs of plans that keep eq. 1."""
+
+
+def clearance_vertex_count(m: int) -> int:
+    return (TURN_CHORDS + 1) * (m + 1) + 2
+
+
+@numba.njit(cache=True, error_model="numpy")
+def turn_chords(
+    vx: FloatArray, vy: FloatArray, dur: FloatArray, t0: FloatArray, head_x: FloatArray,
+    head_y: FloatArray, sweep: FloatArray, bulge: FloatArray, k: FloatArray, cx: FloatArray,
+    cy: FloatArray, cdur: FloatArray, ct0: FloatArray, pad: FloatArray,
+) -> None:  # fmt: skip
+    """``fly``'s pieces with each wide arc (over SPLIT_SWEEP_RAD) split into TURN_CHORDS chords
+    of equal sweep, each flown in an equal share of the arc's time and padded with its own
+    bulge (0 on the tangents and the run-on): vertices (clearance_vertex_count(m), N, n)
+    P_i, S_i1 .. S_i(K-1), A_i, P_i+1, ..., T, E. The chords' ends lie on the arc,
+    S_ik = C + rot(X - C, s k sweep / K) about the turn's centre C (module docstring). A narrow
+    arc is its first piece, with fly's bulge, and its others are empty: never flown (they
+    start at BIG), so that where no candidate turns wide the separation skips them."""
+    legs, n_uavs, n = sweep.shape
+    radius = k[K_RADIUS]
+    parts = TURN_CHORDS
+    inv_parts = ONE / parts
+    for v in range(n_uavs):
+        for leg in range(legs):
+            base = (parts + 1) * leg
+            for c in range(n):
+                x0, y0 = vx[2 * leg, v, c], vy[2 * leg, v, c]
+                ax, ay = vx[2 * leg + 1, v, c], vy[2 * leg + 1, v, c]
+                hx, hy = head_x[leg, v, c], head_y[leg, v, c]
+                dx, dy = vx[2 * leg + 2, v, c] - x0, vy[2 * leg + 2, v, c] - y0
+                s = ONE if hx * dy - hy * dx >= ZERO else -ONE  # the side _leg turned to
+                wide = sweep[leg, v, c] > SPLIT_SWEEP_RAD
+                step = s * sweep[leg, v, c] * inv_parts
+                cos_step, sin_step = np.cos(step), np.sin(step)
+                rx, ry = s * radius * hy, -s * radius * hx  # X - C
+                centre_x, centre_y = x0 - rx, y0 - ry
+                arc_t, arc_t0 = dur[2 * leg, v, c], t0[2 * leg, v, c]
+                share = arc_t * inv_parts
+                chord_pad = radius * (ONE - np.cos(HALF * step))
+                cx[base, v, c], cy[base, v, c] = x0, y0
+                cdur[base, v, c] = share if wide else arc_t
+                ct0[base, v, c] = arc_t0
+                pad[base, v, c] = chord_pad if wide else bulge[leg, v, c]
+                for part in range(1, parts):
+                    rx, ry = rx * cos_step - ry * sin_step, rx * sin_step + ry * cos_step
+                    cx[base + part, v, c] = centre_x + rx if wide else ax
+                    cy[base + part, v, c] = centre_y + ry if wide else ay
+                    cdur[base + part, v, c] = share if wide else ZERO
+                    ct0[base + part, v, c] = arc_t0 + part * share if wide else BIG
+                    pad[base + part, v, c] = chord_pad if wide else ZERO
+                # The arc's end is fly's A (the same point, without the rotations' rounding).
+                cx[base + parts, v, c], cy[base + parts, v, c] = ax, ay
+                cdur[base + parts, v, c] = dur[2 * leg + 1, v, c]
+                ct0[base + parts, v, c] = t0[2 * leg + 1, v, c]
+                pad[base + parts, v, c] = ZERO
+        end = (parts + 1) * legs  # T, then the run-on to E
+        for c in range(n):
+            cx[end, v, c], cy[end, v, c] = vx[2 * legs, v, c], vy[2 * legs, v, c]
+            cx[end + 1, v, c], cy[end + 1, v, c] = vx[2 * legs + 1, v, c], vy[2 * legs + 1, v, c]
+            cdur[end, v, c] = dur[2 * legs, v, c]
+            ct0[end, v, c] = t0[2 * legs, v, c]
+            pad[end, v, c] = ZERO
+
+
 @numba.njit(cache=True, error_model="numpy")
 def sample_positions(
     vx: FloatArray, vy: FloatArray, dur: FloatArray, t0: FloatArray, bulge: FloatArray,

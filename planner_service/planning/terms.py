@@ -276,7 +276,7 @@ def separation_term(
     lines: FloatArray,
     dur: FloatArray,
     t0: FloatArray,
-    bulge: FloatArray,
+    pad: FloatArray,
     pairs: np.ndarray,
     fixed_pairs: np.ndarray,
     fixed_lines: FloatArray,
@@ -288,7 +288,9 @@ def separation_term(
     """Closest approach at equal time of every pair within the look-ahead H: for every two
     pieces flown at a common time, the closed-form CPA of two straight lines (BlueSky's
     state-based detector: t_cpa = -(r · v) / |v|², clamped to the common window), less the
-    arcs' bulges. Planned UAVs against each other and against the fixed tracks."""
+    pieces' pads. Planned UAVs against each other and against the fixed tracks. The pieces are
+    the clearance pieces (``flight.turn_chords``): each arc as chords of a quarter of its
+    sweep, each padded with its own bulge."""
     n_pieces, n_uavs, n = dur.shape
     horizon, min_sep = k[K_HORIZON], k[K_MIN_SEPARATION]
     # When each piece starts at the earliest and ends at the latest over the population: two
@@ -307,13 +309,9 @@ def separation_term(
         a, b = pairs[p, 0], pairs[p, 1]
         nearest[:] = BIG
         for i in range(n_pieces):
-            arc_i = i // 2 if i % 2 == 0 and i < n_pieces - 1 else -1
             for j in range(n_pieces):
                 if max(first[i, a], first[j, b]) > min(last[i, a], last[j, b]):
                     continue  # never flown at a common time by any candidate
-                arc_j = j // 2 if j % 2 == 0 and j < n_pieces - 1 else -1
-                on_arc = (ONE if arc_i >= 0 else ZERO, ONE if arc_j >= 0 else ZERO)
-                ai, bj = max(arc_i, 0), max(arc_j, 0)
                 for c in range(n):
                     lo = max(t0[i, a, c], t0[j, b, c])
                     hi = min(t0[i, a, c] + dur[i, a, c], t0[j, b, c] + dur[j, b, c], horizon)
@@ -324,8 +322,7 @@ def separation_term(
                     vv = max(dvx * dvx + dvy * dvy, TINY)
                     t = min(max(-(rx * dvx + ry * dvy) / vv, ZERO), max(hi - lo, ZERO))
                     ex, ey = rx + dvx * t, ry + dvy * t
-                    d = np.sqrt(ex * ex + ey * ey)
-                    d -= on_arc[0] * bulge[ai, a, c] + on_arc[1] * bulge[bj, b, c]
+                    d = np.sqrt(ex * ex + ey * ey) - pad[i, a, c] - pad[j, b, c]
                     d = d if hi >= lo else BIG  # never flown at the same time
                     nearest[c] = min(nearest[c], d)
         _close_pair(nearest, min_sep, group[a], rows)
@@ -341,9 +338,6 @@ def separation_term(
             for i in range(n_pieces):
                 if max(first[i, a], ft0) > min(last[i, a], ft1):
                     continue
-                arc = i // 2 if i % 2 == 0 and i < n_pieces - 1 else -1
-                on_arc_f = ONE if arc >= 0 else ZERO
-                arc = max(arc, 0)
                 for c in range(n):
                     lo = max(t0[i, a, c], ft0)
                     hi = min(t0[i, a, c] + dur[i, a, c], ft1)
@@ -353,7 +347,7 @@ def separation_term(
                     vv = max(dvx * dvx + dvy * dvy, TINY)
                     t = min(max(-(rx * dvx + ry * dvy) / vv, ZERO), max(hi - lo, ZERO))
                     ex, ey = rx + dvx * t, ry + dvy * t
-                    d = np.sqrt(ex * ex + ey * ey) - on_arc_f * bulge[arc, a, c]
+                    d = np.sqrt(ex * ex + ey * ey) - pad[i, a, c]
                     d = d if hi >= lo else BIG
                     nearest[c] = min(nearest[c], d)
         _close_pair(nearest, min_sep, group[a], rows)

@@ -9,7 +9,12 @@ import pytest
 
 from planner_service.planning.cost import breakdown, evaluate, model_of
 from planner_service.planning.equal_step import EqualStepFrame
-from planner_service.planning.flight import FlownPath, flown_paths
+from planner_service.planning.flight import (
+    SPLIT_SWEEP_RAD,
+    TURN_CHORDS,
+    FlownPath,
+    flown_paths,
+)
 from planner_service.planning.problem import (
     TIER_CRITICAL,
     TIER_SEPARATION,
@@ -377,6 +382,7 @@ def reference(p: HorizonProblem, offsets: np.ndarray) -> dict[str, float]:
     for v in range(p.n_uavs):
         heading = float(p.heading_rad[v])
         verts, durs, bulges, headings = [pts[v, 0]], [], [], [heading]
+        c_verts, c_durs, c_pads = [pts[v, 0]], [], []  # the clearance pieces: arcs as chords
         for leg in range(m + 1):
             start, end = pts[v, leg], pts[v, leg + 1]
             a, sweep, bulge, heading_t, miss = _cs_leg(start, heading, end, radius)
@@ -385,6 +391,18 @@ def reference(p: HorizonProblem, offsets: np.ndarray) -> dict[str, float]:
             verts += [a, end]
             durs += [radius * sweep / speed, math.dist(a, end) / speed]
             bulges.append(bulge)
+            side = math.copysign(1.0, math.cos(heading) * (end - start)[1]
+                                 - math.sin(heading) * (end - start)[0])  # fmt: skip
+            centre = start + side * radius * np.array([-math.sin(heading), math.cos(heading)])
+            parts = TURN_CHORDS if sweep > SPLIT_SWEEP_RAD else 1  # a wide arc in chords
+            for part in range(1, parts):
+                turn = side * sweep * part / parts
+                cos, sin = math.cos(turn), math.sin(turn)
+                rot = np.array([[cos, -sin], [sin, cos]])
+                c_verts.append(centre + rot @ (start - centre))
+            c_verts += [a, end]
+            c_durs += [durs[-2] / parts] * parts + [durs[-1]]
+            c_pads += [radius * (1 - math.cos(sweep / (2 * parts)))] * parts + [0.0]
             if math.dist(start, end) > 1e-9:
                 heading = heading_t
             headings.append(heading)
@@ -392,11 +410,17 @@ def reference(p: HorizonProblem, offsets: np.ndarray) -> dict[str, float]:
         verts.append(verts[-1] + speed * run * np.array([math.cos(heading), math.sin(heading)]))
         durs.append(run)
         t0 = np.concatenate([[0.0], np.cumsum(durs)[:-1]])
+        c_verts.append(verts[-1])
+        c_durs.append(run)
+        c_t0 = np.concatenate([[0.0], np.cumsum(c_durs)[:-1]])
 
         def bulge_of(piece: int, bulges=bulges, durs=durs) -> float:
             return bulges[piece // 2] if piece % 2 == 0 and piece < len(durs) - 1 else 0.0
 
-        flights.append((verts, durs, t0, bulge_of))
+        def pad_of(piece: int, pads=(*c_pads, 0.0)) -> float:
+            return pads[piece]
+
+        flights.append((c_verts, c_durs, c_t0, pad_of))
         # eq. 1, 10 on the plan's polyline: chord P_i-1 P_i to chord P_i P_i+1
         for i in range(1, int(used[v]) + 1):
             incoming = math.atan2(*(pts[v, i] - pts[v, i - 1])[::-1])
