@@ -173,15 +173,18 @@ def evaluate_rows(
     for r in MIN_ROWS:
         rows[r] = flight.BIG
     reach_term(reach, group, rows)
-    disc_term(vx, vy, dur, t0, bulge, judged, uav, disc, k, group, rows, nearest, first)
+    # Clearances are judged on the clearance pieces: a wide arc as chords, each with its pad.
+    turn_chords(vx, vy, dur, t0, head_x, head_y, sweep, bulge, k, clear_x, clear_y, clear_dur,
+                clear_t0, clear_pad)  # fmt: skip
+    disc_term(clear_x, clear_y, clear_dur, clear_t0, clear_pad, judged, uav, disc, k, group,
+              rows, nearest, first)  # fmt: skip
     if sample_x.shape[0]:
-        sample_positions(vx, vy, dur, t0, bulge, sample_x, sample_y, sample_pad)
+        sample_positions(clear_x, clear_y, clear_dur, clear_t0, clear_pad, sample_x, sample_y,
+                         sample_pad)  # fmt: skip
         escape_term(sample_x, sample_y, sample_pad, judged, disc, k, group, rows)
     if same_index:  # the paper's eq. 6 between planned UAVs; fixed tracks at equal time
         same_index_separation_term(vx, vy, uav, pairs, k, group, rows, nearest)
         pairs = pairs[:0]
-    turn_chords(vx, vy, dur, t0, head_x, head_y, sweep, bulge, k, clear_x, clear_y, clear_dur,
-                clear_t0, clear_pad)  # fmt: skip
     piece_lines(clear_x, clear_y, clear_dur, clear_t0, lines)
     separation_term(lines, clear_dur, clear_t0, clear_pad, pairs, fixed_pairs, fixed_lines, k,
                     group, rows, nearest)  # fmt: skip

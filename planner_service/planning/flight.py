@@ -299,8 +299,21 @@ SPLIT_SWEEP_RAD = _f32(math.radians(45.0))
 the later legs of plans that keep eq. 1."""
 
 
+PIECES_PER_LEG = TURN_CHORDS + 1  # a leg's arc chords, then its tangent
+
+
 def clearance_vertex_count(m: int) -> int:
-    return (TURN_CHORDS + 1) * (m + 1) + 2
+    return PIECES_PER_LEG * (m + 1) + 2
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def flown_by_any(dur: FloatArray, i: int, v: int) -> bool:
+    """Whether any candidate spends time on piece i of UAV v (an empty piece is a point that
+    the next piece starts from: it needs no judging of its own)."""
+    longest = ZERO
+    for c in range(dur.shape[2]):
+        longest = max(longest, dur[i, v, c])
+    return longest > ZERO
 
 
 @numba.njit(cache=True, error_model="numpy")
@@ -314,8 +327,8 @@ def turn_chords(
     bulge (0 on the tangents and the run-on): vertices (clearance_vertex_count(m), N, n)
     P_i, S_i1 .. S_i(K-1), A_i, P_i+1, ..., T, E. The chords' ends lie on the arc,
     S_ik = C + rot(X - C, s k sweep / K) about the turn's centre C (module docstring). A narrow
-    arc is its first piece, with fly's bulge, and its others are empty: never flown (they
-    start at BIG), so that where no candidate turns wide the separation skips them."""
+    arc is its first piece, with fly's bulge, and its others are empty (no time, at A): where
+    no candidate turns wide, the terms skip them (``flown_by_any``)."""
     legs, n_uavs, n = sweep.shape
     radius = k[K_RADIUS]
     parts = TURN_CHORDS
@@ -346,7 +359,7 @@ def turn_chords(
                     cx[base + part, v, c] = centre_x + rx if wide else ax
                     cy[base + part, v, c] = centre_y + ry if wide else ay
                     cdur[base + part, v, c] = share if wide else ZERO
-                    ct0[base + part, v, c] = arc_t0 + part * share if wide else BIG
+                    ct0[base + part, v, c] = arc_t0 + part * share if wide else arc_t0 + arc_t
                     pad[base + part, v, c] = chord_pad if wide else ZERO
                 # The arc's end is fly's A (the same point, without the rotations' rounding).
                 cx[base + parts, v, c], cy[base + parts, v, c] = ax, ay
@@ -364,11 +377,12 @@ def turn_chords(
 
 @numba.njit(cache=True, error_model="numpy")
 def sample_positions(
-    vx: FloatArray, vy: FloatArray, dur: FloatArray, t0: FloatArray, bulge: FloatArray,
-    px: FloatArray, py: FloatArray, pad: FloatArray,
+    vx: FloatArray, vy: FloatArray, dur: FloatArray, t0: FloatArray, pad: FloatArray,
+    px: FloatArray, py: FloatArray, at_pad: FloatArray,
 ) -> None:  # fmt: skip
     """Where each candidate's flown path is at t = 1, 2, .. s (rows of px, py: (steps, N, n)),
-    on its pieces' chords, with ``pad`` the bulge of an arc it is on (0 on a straight piece)."""
+    on the clearance pieces' chords (``turn_chords``), with ``at_pad`` the pad of the piece it
+    is on (an arc chord's bulge, 0 on a straight piece)."""
     steps = px.shape[0]
     n_pieces, n_uavs, n = dur.shape
     for step in range(steps):
@@ -376,15 +390,13 @@ def sample_positions(
         for v in range(n_uavs):
             for c in range(n):
                 px[step, v, c], py[step, v, c] = vx[n_pieces, v, c], vy[n_pieces, v, c]
-                pad[step, v, c] = ZERO
+                at_pad[step, v, c] = ZERO
             for i in range(n_pieces):
                 earliest = BIG
                 for c in range(n):
                     earliest = min(earliest, t0[i, v, c])
                 if earliest > t:
                     break  # pieces start in order: none from here on holds time t
-                arc = i // 2 if i % 2 == 0 and i < n_pieces - 1 else 0
-                on_arc = ONE if i % 2 == 0 and i < n_pieces - 1 else ZERO
                 for c in range(n):
                     start, d_t = t0[i, v, c], dur[i, v, c]
                     inside = start <= t and t < start + d_t
@@ -393,7 +405,7 @@ def sample_positions(
                     y = vy[i, v, c] + f * (vy[i + 1, v, c] - vy[i, v, c])
                     px[step, v, c] = x if inside else px[step, v, c]
                     py[step, v, c] = y if inside else py[step, v, c]
-                    pad[step, v, c] = on_arc * bulge[arc, v, c] if inside else pad[step, v, c]
+                    at_pad[step, v, c] = pad[i, v, c] if inside else at_pad[step, v, c]
 
 
 def fly_one(

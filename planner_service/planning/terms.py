@@ -40,11 +40,13 @@ from planner_service.planning.flight import (
     K_W_THREAT,
     K_W_YAW,
     ONE,
+    PIECES_PER_LEG,
     TINY,
     TWO,
     U_USED,
     ZERO,
     atan2,
+    flown_by_any,
 )
 from planner_service.planning.problem import (
     N_TIERS,
@@ -145,7 +147,7 @@ def disc_term(
     vy: FloatArray,
     dur: FloatArray,
     t0: FloatArray,
-    bulge: FloatArray,  # (legs, N, n)
+    pad: FloatArray,
     judged: FloatArray,  # (N, n): no piece after the strike counts
     uav: FloatArray,
     disc: FloatArray,
@@ -157,8 +159,9 @@ def disc_term(
 ) -> None:
     """Closest distance of every flown piece to every disc of its UAV, the disc moving at its
     velocity while the UAV flies the piece (relative motion is a straight line, so eq. 4's
-    clamped foot point applies to it: u = -(r · s) / |s|² in [0, 1]); an arc's chord less its
-    bulge; pieces only up to the strike (``flight``). From it: eq. 12's cost r_j / d on the
+    clamped foot point applies to it: u = -(r · s) / |s|² in [0, 1]), less the piece's pad;
+    pieces only up to the strike (``flight``). The pieces are the clearance pieces
+    (``flight.turn_chords``: a wide arc as chords). From it: eq. 12's cost r_j / d on the
     paper's segments (each the arc and the tangent of one leg), and on every piece the excess
     over each radius."""
     n_pieces, n_uavs, n = dur.shape
@@ -174,9 +177,12 @@ def disc_term(
             if missile <= ZERO and keepout <= ZERO and threat <= ZERO:
                 continue  # padding
             for i in range(n_pieces):
-                arc = i // 2 if i % 2 == 0 and i < n_pieces - 1 else -1
-                on_arc = ONE if arc >= 0 else ZERO
-                arc = max(arc, 0)
+                leg, part = i // PIECES_PER_LEG, i % PIECES_PER_LEG
+                if part == 0:
+                    first[:] = BIG  # the nearest over the leg's arc so far
+                tangent = part == PIECES_PER_LEG - 1 or i == n_pieces - 1
+                if not tangent and not flown_by_any(dur, i, v):
+                    continue  # an empty chord of a narrow arc: A, where the tangent starts
                 for c in range(n):
                     t, d_t = t0[i, v, c], dur[i, v, c]
                     rx = vx[i, v, c] - (x0 + wx * t)
@@ -187,8 +193,9 @@ def disc_term(
                     flown = min(max((judged[v, c] - t) / max(d_t, TINY), ZERO), ONE)
                     u = min(max(-(rx * sx + ry * sy) / ss, ZERO), flown)
                     ex, ey = rx + u * sx, ry + u * sy
-                    d = np.sqrt(ex * ex + ey * ey) - on_arc * bulge[arc, v, c]
-                    dist[c] = d if t < judged[v, c] else BIG
+                    d = np.sqrt(ex * ex + ey * ey) - pad[i, v, c]
+                    # An arc's piece flown for no time is a point the next piece starts from.
+                    dist[c] = d if t < judged[v, c] and (tangent or d_t > ZERO) else BIG
                 if missile > ZERO:
                     for c in range(n):
                         rows[R_MISSILE, g, c] += max(missile - dist[c], ZERO)
@@ -202,13 +209,13 @@ def disc_term(
                 for c in range(n):
                     rows[R_THREAT, g, c] += max(threat - dist[c], ZERO)
                     rows[R_MIN_THREAT, g, c] = min(rows[R_MIN_THREAT, g, c], dist[c])
-                if i == n_pieces - 1 or i // 2 > used:
+                if i == n_pieces - 1 or leg > used:
                     continue  # the run-on after T, and unused segments, cost nothing
-                weight = w_threat * threat
-                if i % 2 == 0:
+                if not tangent:
                     for c in range(n):
-                        first[c] = dist[c]
-                else:  # the paper's segment i // 2: its arc and tangent together
+                        first[c] = min(first[c], dist[c])
+                else:  # the paper's segment: the leg's arc and tangent together
+                    weight = w_threat * threat
                     for c in range(n):
                         rows[R_THREAT_COST, g, c] += weight / max(min(dist[c], first[c]), TINY)
 
@@ -305,6 +312,8 @@ def separation_term(
                 lo = min(lo, t0[i, v, c])
                 hi = max(hi, t0[i, v, c] + dur[i, v, c])
             first[i, v], last[i, v] = lo, min(hi, horizon)
+            if not flown_by_any(dur, i, v):
+                first[i, v] = BIG  # an empty chord (``flight.turn_chords``): never judged
     for p in range(pairs.shape[0]):
         a, b = pairs[p, 0], pairs[p, 1]
         nearest[:] = BIG

@@ -383,6 +383,7 @@ def reference(p: HorizonProblem, offsets: np.ndarray) -> dict[str, float]:
         heading = float(p.heading_rad[v])
         verts, durs, bulges, headings = [pts[v, 0]], [], [], [heading]
         c_verts, c_durs, c_pads = [pts[v, 0]], [], []  # the clearance pieces: arcs as chords
+        c_legs: list[int] = []  # each arc chord's leg; -1 on tangents and the run-on
         for leg in range(m + 1):
             start, end = pts[v, leg], pts[v, leg + 1]
             a, sweep, bulge, heading_t, miss = _cs_leg(start, heading, end, radius)
@@ -403,21 +404,20 @@ def reference(p: HorizonProblem, offsets: np.ndarray) -> dict[str, float]:
             c_verts += [a, end]
             c_durs += [durs[-2] / parts] * parts + [durs[-1]]
             c_pads += [radius * (1 - math.cos(sweep / (2 * parts)))] * parts + [0.0]
+            c_legs += [leg] * parts + [-1]  # the tangent closes the leg
             if math.dist(start, end) > 1e-9:
                 heading = heading_t
             headings.append(heading)
         run = max(horizon - sum(durs), 0.0)
         verts.append(verts[-1] + speed * run * np.array([math.cos(heading), math.sin(heading)]))
         durs.append(run)
-        t0 = np.concatenate([[0.0], np.cumsum(durs)[:-1]])
         c_verts.append(verts[-1])
         c_durs.append(run)
+        c_pads.append(0.0)
+        c_legs.append(-1)
         c_t0 = np.concatenate([[0.0], np.cumsum(c_durs)[:-1]])
 
-        def bulge_of(piece: int, bulges=bulges, durs=durs) -> float:
-            return bulges[piece // 2] if piece % 2 == 0 and piece < len(durs) - 1 else 0.0
-
-        def pad_of(piece: int, pads=(*c_pads, 0.0)) -> float:
+        def pad_of(piece: int, pads=tuple(c_pads)) -> float:
             return pads[piece]
 
         flights.append((c_verts, c_durs, c_t0, pad_of))
@@ -449,14 +449,21 @@ def reference(p: HorizonProblem, offsets: np.ndarray) -> dict[str, float]:
             if not dl.mask[v, j]:
                 continue
             pos, vel = np.array([dl.x[v, j], dl.y[v, j]]), np.array([dl.vx[v, j], dl.vy[v, j]])
-            piece_d = []
-            for i in range(len(durs)):
-                start = verts[i] - (pos + vel * t0[i])
-                seg = (verts[i + 1] - verts[i]) - vel * durs[i]
+            leg_d = [math.inf] * (m + 1)  # the nearest over each leg (its arc and tangent)
+            tangent = 0
+            for i in range(len(c_durs)):
+                if c_legs[i] >= 0 and c_durs[i] <= 0.0:
+                    continue  # an arc flown for no time: the point the tangent starts from
+                start = c_verts[i] - (pos + vel * c_t0[i])
+                seg = (c_verts[i + 1] - c_verts[i]) - vel * c_durs[i]
                 ss = max(float(seg @ seg), 1e-9)
                 u = min(max(-float(start @ seg) / ss, 0.0), 1.0)
-                dd = float(np.hypot(*(start + u * seg))) - bulge_of(i)
-                piece_d.append(dd)
+                dd = float(np.hypot(*(start + u * seg))) - c_pads[i]
+                leg = c_legs[i] if c_legs[i] >= 0 else tangent
+                if c_legs[i] < 0:
+                    tangent += 1
+                if leg <= m:
+                    leg_d[leg] = min(leg_d[leg], dd)
                 for name in ("missile", "keepout", "threat"):  # a radius of 0: not in it
                     r = getattr(dl, f"{name}_km")[v, j]
                     out[name] += max(r - dd, 0.0) if r > 0 else 0.0
@@ -467,7 +474,7 @@ def reference(p: HorizonProblem, offsets: np.ndarray) -> dict[str, float]:
                     out["min_separation_km"] = min(out["min_separation_km"], clear)
             if dl.threat_km[v, j] > 0:
                 for i in range(int(used[v]) + 1):
-                    dd = min(piece_d[2 * i], piece_d[2 * i + 1])
+                    dd = leg_d[i]
                     out["threat_cost"] += w_threat * dl.threat_km[v, j] / max(dd, 1e-9)
     # eq. 6 at equal time (or at equal index, the paper's literal form), and eq. 13
     for a, b in zip(*p.pairs, strict=True):
