@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=planner.schema.json
 # planner-service configuration (validated at start: an error names this file, the key and the
 # reason, and the daemon exits 2). Units are in the key names; times are wall-clock seconds.
 

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=scenario.schema.json
 # 4 own UAVs against 6 enemies, all of them targets (issue 12): a UAV takes the next target after
 # The paper's constants (Table 1). Local frame: km, x east, y north, origin at the
 # The paper's engagement (Table 1) and constants. Local frame: km, x east, y north, origin at the

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=scenario.schema.json
 # 6 own UAVs against 3 enemies (issue 12): the three spare UAVs also hunt (planning/assignment.py).
 # The paper's constants (Table 1). Local frame: km, x east, y north, origin at the
 # centre of the 20 x 20 km area; headings in degrees counter-clockwise from +x (the paper's).

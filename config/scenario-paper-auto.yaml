@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=scenario.schema.json
 # The paper's engagement with assignment: auto (issue 12): the same aircraft, no targets named.
 # The paper's constants (Table 1). Local frame: km, x east, y north, origin at the
 # centre of the 20 x 20 km area; headings in degrees counter-clockwise from +x (the paper's).

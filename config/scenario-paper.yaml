@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=scenario.schema.json
 # The paper's engagement (Table 1) and constants. Local frame: km, x east, y north, origin at the
 # centre of the 20 x 20 km area; headings in degrees counter-clockwise from +x (the paper's).
 name: paper-4v4

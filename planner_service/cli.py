@@ -3,7 +3,8 @@
 Subcommands: ``run`` (the daemon), ``compile`` (its kernels, ahead of the first start),
 ``missions`` and ``status`` (ask the daemon, or the vehicles), ``demo`` (the daemon against the
 bundled SITL, end to end), ``replay`` (a flight record re-planned offline), ``simulate``
-(offline closed-loop engagement), ``convergence`` (Figure 7).
+(offline closed-loop engagement), ``convergence`` (Figure 7), ``schema`` (the JSON Schema of a
+scenario file or of planner.yaml, for editors).
 """
 
 from __future__ import annotations
@@ -241,6 +242,19 @@ def _replay_parser(sub: Any) -> None:
     replay.add_argument("--quiet", action="store_true", help="no progress lines")
     replay.set_defaults(handler=_cmd_replay)
 
+    schema = sub.add_parser(
+        "schema",
+        help="print the JSON Schema of a scenario file or of planner.yaml",
+        description="The JSON Schema (draft 2020-12) of a scenario file (scenario) or of the "
+        "daemon's configuration (config), for an editor to complete and check them, e.g. with "
+        "'# yaml-language-server: $schema=PATH' as a file's first line. It checks each key's "
+        "type, range and spelling; the rules between keys (unique ids and sysids, targets that "
+        "exist, positions inside the area) are checked when the file is loaded.",
+    )
+    schema.add_argument("file", choices=("scenario", "config"), help="which file's schema")
+    schema.add_argument("--out", type=Path, help="write it here instead of to stdout")
+    schema.set_defaults(handler=_cmd_schema)
+
 
 def _engagement_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scenario", type=Path, default=DEFAULT_SCENARIO, help="scenario YAML")
@@ -313,6 +327,19 @@ def _write_json(path: Path, data: Any) -> None:
         path.write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8")
     except OSError as exc:
         raise OutputError(f"{path}: cannot write: {exc.strerror or exc}") from exc
+
+
+def _cmd_schema(args: argparse.Namespace) -> int:
+    from planner_service.config import config_schema
+    from swarm_common.scenario import scenario_schema
+
+    schema = scenario_schema() if args.file == "scenario" else config_schema()
+    if args.out is None:
+        print(json.dumps(schema, indent=2))
+    else:
+        _check_writable(args.out)
+        _write_json(args.out, schema)
+    return 0
 
 
 def _cmd_simulate(args: argparse.Namespace) -> int:

@@ -1,17 +1,33 @@
-"""Typed, validated reads from parsed YAML.
+"""Hand-edited YAML files read into pydantic models; errors as ``FILE: dotted.key: reason``.
 
 Every error names the file, the dotted key and the reason, because the person reading it is
-editing that file by hand next to an aircraft.
+editing that file by hand next to an aircraft. The models (``Section`` subclasses, in
+``swarm_common.scenario`` and ``planner_service.config``) hold the rules; this module holds what
+they share: the strict scalar types, the error translation and the JSON Schema generator.
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any, TypeVar
 
 import yaml
+from pydantic import (
+    AllowInfNan,
+    BaseModel,
+    ConfigDict,
+    Strict,
+    StringConstraints,
+    ValidationError,
+    ValidatorFunctionWrapHandler,
+    WrapValidator,
+    model_validator,
+)
+from pydantic.json_schema import GenerateJsonSchema, JsonSchemaValue
+from pydantic_core import ErrorDetails, PydanticCustomError, core_schema
+
+JSON_SCHEMA_DIALECT = "https://json-schema.org/draft/2020-12/schema"
 
 
 class ConfigError(ValueError):
@@ -30,8 +46,9 @@ def load_yaml_mapping(path: str | Path) -> Mapping[str, Any]:
     p = Path(path)
     try:
         text = p.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ConfigError(p, "", f"cannot read file: {exc.strerror or exc}") from exc
+    except (OSError, UnicodeDecodeError) as exc:
+        reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
+        raise ConfigError(p, "", f"cannot read file: {reason}") from exc
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:
@@ -43,101 +60,139 @@ def load_yaml_mapping(path: str | Path) -> Mapping[str, Any]:
     return data
 
 
-class Fields:
-    """A view of one YAML mapping that reads typed values and remembers where it is."""
+# Strict scalars: YAML's 1 is a number, "1" is not; true is not 1; 2.0 is not a whole number.
+Number = Annotated[float, Strict(), AllowInfNan(False)]
+Whole = Annotated[int, Strict()]
+Flag = Annotated[bool, Strict()]
+Text = Annotated[str, Strict(), StringConstraints(min_length=1)]
 
-    def __init__(self, data: Mapping[str, Any], path: str | Path, prefix: str = "") -> None:
-        self._data = data
-        self._path = path
-        self._prefix = prefix
-        self._used: set[str] = set()
 
-    def key(self, name: str) -> str:
-        return f"{self._prefix}{name}"
+class Section(BaseModel):
+    """One mapping of a file: unknown keys are errors (a typo must not fall back to a default).
 
-    def error(self, name: str, reason: str) -> ConfigError:
-        return ConfigError(self._path, self.key(name), reason)
+    A key left empty (``key:``, YAML null) is as if absent, so its default applies; where its
+    absence switches something off (a default of None: ``web:``, ``escape_s:``) it is an error,
+    since what was meant is unclear.
+    """
 
-    def has(self, name: str) -> bool:
-        return name in self._data
+    model_config = ConfigDict(extra="forbid", frozen=True, use_attribute_docstrings=True)
 
-    def _raw(self, name: str, default: Any) -> Any:
-        self._used.add(name)
-        if name in self._data and self._data[name] is not None:
-            return self._data[name]
-        if default is _REQUIRED:
-            raise self.error(name, "is required")
-        return default
-
-    def number(
-        self,
-        name: str,
-        default: Any = None,
-        *,
-        lo: float | None = None,
-        hi: float | None = None,
-        lo_open: bool = False,
-    ) -> float:
-        value = self._raw(name, _REQUIRED if default is None else default)
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise self.error(name, f"must be a number, got {value!r}")
-        x = float(value)
-        if not math.isfinite(x):
-            raise self.error(name, f"must be finite, got {value!r}")
-        if lo is not None and (x <= lo if lo_open else x < lo):
-            raise self.error(name, f"must be {'>' if lo_open else '>='} {lo:g}, got {x:g}")
-        if hi is not None and x > hi:
-            raise self.error(name, f"must be <= {hi:g}, got {x:g}")
-        return x
-
-    def integer(
-        self, name: str, default: Any = None, *, lo: int | None = None, hi: int | None = None
-    ) -> int:
-        value = self._raw(name, _REQUIRED if default is None else default)
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise self.error(name, f"must be a whole number, got {value!r}")
-        if lo is not None and value < lo:
-            raise self.error(name, f"must be >= {lo}, got {value}")
-        if hi is not None and value > hi:
-            raise self.error(name, f"must be <= {hi}, got {value}")
-        return int(value)
-
-    def string(self, name: str, default: Any = None, *, choices: tuple[str, ...] = ()) -> str:
-        value = self._raw(name, _REQUIRED if default is None else default)
-        if not isinstance(value, str) or not value:
-            raise self.error(name, f"must be a non-empty string, got {value!r}")
-        if choices and value not in choices:
-            raise self.error(name, f"must be one of {', '.join(choices)}; got {value!r}")
-        return value
-
-    def boolean(self, name: str, default: Any = None) -> bool:
-        value = self._raw(name, _REQUIRED if default is None else default)
-        if not isinstance(value, bool):
-            raise self.error(name, f"must be true or false, got {value!r}")
-        return value
-
-    def section(self, name: str, *, required: bool = True) -> Fields:
-        value = self._raw(name, _REQUIRED if required else {})
-        if not isinstance(value, Mapping):
-            raise self.error(name, "must be a mapping")
-        return Fields(value, self._path, f"{self.key(name)}.")
-
-    def sections(self, name: str) -> list[Fields]:
-        value = self._raw(name, _REQUIRED)
-        if not isinstance(value, list) or not value:
-            raise self.error(name, "must be a non-empty list")
-        out = []
-        for i, item in enumerate(value):
-            if not isinstance(item, Mapping):
-                raise ConfigError(self._path, f"{self.key(name)}[{i}]", "must be a mapping")
-            out.append(Fields(item, self._path, f"{self.key(name)}[{i}]."))
+    @model_validator(mode="before")
+    @classmethod
+    def _null_is_absent(cls, data: Any) -> Any:
+        if not isinstance(data, Mapping):
+            return data  # pydantic says "must be a mapping"
+        out = {}
+        for key, value in data.items():
+            name = str(key)
+            if value is None:
+                field = cls.model_fields.get(name)
+                if field is not None and field.default is None:
+                    raise invalid(name, "is required (or leave the key out)")
+                continue
+            out[name] = value
         return out
 
-    def reject_unknown(self) -> None:
-        """Typos in a hand-edited file must not silently fall back to defaults."""
-        unknown = sorted(set(map(str, self._data)) - self._used)
-        if unknown:
-            raise self.error(unknown[0], "unknown key (check the spelling)")
+
+def invalid(key: str, reason: str) -> PydanticCustomError:
+    """An error for a model validator to raise at ``key`` below the model's own place."""
+    return PydanticCustomError("config", "{reason}", {"key": key, "reason": reason})
 
 
-_REQUIRED = object()
+def reason_for_any_error(reason: str) -> WrapValidator:
+    """Annotation: whatever is wrong with this value, say ``reason`` (e.g. a four-item list)."""
+
+    def wrap(value: Any, handler: ValidatorFunctionWrapHandler) -> Any:
+        try:
+            return handler(value)
+        except ValidationError:
+            raise invalid("", f"{reason}, got {value!r}") from None
+
+    return WrapValidator(wrap)
+
+
+M = TypeVar("M", bound=BaseModel)
+
+
+def validate(model: type[M], data: Mapping[str, Any], path: str | Path) -> M:
+    """``data`` (one file's) as ``model``; the first error as ConfigError."""
+    try:
+        return model.model_validate(data)
+    except ValidationError as exc:
+        first = exc.errors()[0]
+        raise ConfigError(path, _key(first), _reason(first)) from None
+
+
+def _key(error: ErrorDetails) -> str:
+    parts = [*error["loc"]]
+    extra = (error.get("ctx") or {}).get("key", "") if error["type"] == "config" else ""
+    key = ""
+    for part in parts:
+        key += f"[{part}]" if isinstance(part, int) else (f".{part}" if key else str(part))
+    if extra:
+        key = f"{key}{'' if extra.startswith('[') or not key else '.'}{extra}"
+    return key
+
+
+def _number(x: Any) -> str:
+    return f"{x:g}" if isinstance(x, float) else str(x)
+
+
+def _reason(error: ErrorDetails) -> str:
+    kind, ctx, got = error["type"], error.get("ctx") or {}, error.get("input")
+    bounds = {
+        "greater_than": (">", "gt"),
+        "greater_than_equal": (">=", "ge"),
+        "less_than": ("<", "lt"),
+        "less_than_equal": ("<=", "le"),
+    }
+    if kind in bounds:
+        op, name = bounds[kind]
+        return f"must be {op} {_number(ctx[name])}, got {_number(got)}"
+    if kind == "config":
+        return str(ctx["reason"])
+    if kind == "value_error":  # a validator's ValueError (parse_endpoint's): its words
+        return str(ctx["error"])
+    if kind == "missing":
+        return "is required"
+    if kind == "extra_forbidden":
+        return "unknown key (check the spelling)"
+    if kind == "finite_number":
+        return f"must be finite, got {got!r}"
+    if kind.startswith("float"):
+        return f"must be a number, got {got!r}"
+    if kind.startswith("int"):
+        return f"must be a whole number, got {got!r}"
+    if kind.startswith("bool"):
+        return f"must be true or false, got {got!r}"
+    if kind in ("string_type", "string_too_short"):
+        return f"must be a non-empty string, got {got!r}"
+    if kind == "string_too_long":
+        return f"must be at most {ctx['max_length']} characters, got {got!r}"
+    if kind == "literal_error":
+        choices = str(ctx["expected"]).replace(" or ", ", ").replace("'", "")
+        return f"must be one of {choices}; got {got!r}"
+    if kind in ("model_type", "model_attributes_type", "dict_type"):
+        return f"must be a mapping, got {got!r}"
+    if kind in ("list_type", "too_short"):
+        return "must be a non-empty list"
+    return str(error["msg"])  # pydantic's own words, for a kind no file here produces today
+
+
+class _EditorSchema(GenerateJsonSchema):
+    """A key that may be left out is not offered as null: null means absent (``Section``)."""
+
+    def nullable_schema(self, schema: core_schema.NullableSchema) -> JsonSchemaValue:
+        return self.generate_inner(schema["schema"])
+
+    def default_schema(self, schema: core_schema.WithDefaultSchema) -> JsonSchemaValue:
+        out = super().default_schema(schema)
+        if out.get("default", 0) is None:
+            del out["default"]
+        return out
+
+
+def json_schema(model: type[BaseModel], title: str, description: str) -> dict[str, Any]:
+    """The JSON Schema (draft 2020-12) of one file, for editors and for checking files."""
+    body = model.model_json_schema(schema_generator=_EditorSchema)
+    return {"$schema": JSON_SCHEMA_DIALECT, **body, "title": title, "description": description}
