@@ -317,6 +317,8 @@ class LinkSection(Section):
 class OwnUavSection(Section):
     """One of our UAVs (autopilot at sysid/compid)."""
 
+    null_is_error = frozenset({"target"})
+
     id: Text
     sysid: Sysid
     target: Text | None = None
@@ -326,6 +328,8 @@ class OwnUavSection(Section):
 
 class EnemySection(Section):
     """An enemy, tracked by GLOBAL_POSITION_INT from a sysid and/or ADSB_VEHICLE by ICAO."""
+
+    null_is_error = frozenset({"sysid", "icao"})
 
     id: Text
     sysid: Sysid | None = None
@@ -343,6 +347,8 @@ class EnemySection(Section):
 
 class ServicePlannerSection(Section):
     """A scenario file for rules and parameters, with inline overrides."""
+
+    null_is_error = frozenset({"scenario", "rules", "params", "algorithm", "cycle_timeout_s"})
 
     scenario: Text | None = None
     """Its rules, speed, area, altitude, turn rate and planner: section; relative to this file."""
@@ -521,6 +527,8 @@ class WebSection(Section):
 
 class ConfigFile(Section):
     """planner.yaml. Units are in the key names; times are wall-clock seconds unless said."""
+
+    null_is_error = frozenset({"web"})
 
     identity: IdentitySection = Field(default_factory=IdentitySection)
     links: tuple[LinkSection, ...] = Field(min_length=1)

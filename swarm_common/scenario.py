@@ -309,6 +309,8 @@ class OriginSection(Section):
 class PlannerSection(Section):
     """Table 2 and the decisions DESIGN.md leaves open; units are in the names."""
 
+    null_is_error = frozenset({"escape_s"})
+
     algorithm: Algorithm = "ifa"
     """ifa: the improved firefly algorithm; fa: the plain one."""
     waypoints: Whole = Field(_P.waypoints, ge=1, le=32)
@@ -396,6 +398,8 @@ class _Placed(Section):
 
 class OwnSection(_Placed):
     """One of our UAVs."""
+
+    null_is_error = frozenset({"target"})
 
     target: Text | None = None
     """The enemy it hunts; required under assignment: fixed, a pin under auto."""

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Annotated, Any, TypeVar
+from typing import Annotated, Any, ClassVar, TypeVar
 
 import yaml
 from pydantic import (
@@ -70,12 +70,13 @@ Text = Annotated[str, Strict(), StringConstraints(min_length=1)]
 class Section(BaseModel):
     """One mapping of a file: unknown keys are errors (a typo must not fall back to a default).
 
-    A key left empty (``key:``, YAML null) is as if absent, so its default applies; where its
-    absence switches something off (a default of None: ``web:``, ``escape_s:``) it is an error,
-    since what was meant is unclear.
+    A key left empty (``key:``, YAML null) is as if absent, so its default applies (``rules:``
+    with its lines commented out is the default rules); except the keys in ``null_is_error``,
+    whose mere presence means something (``web:`` turns the live map on): there it is an error.
     """
 
     model_config = ConfigDict(extra="forbid", frozen=True, use_attribute_docstrings=True)
+    null_is_error: ClassVar[frozenset[str]] = frozenset()
 
     @model_validator(mode="before")
     @classmethod
@@ -86,9 +87,8 @@ class Section(BaseModel):
         for key, value in data.items():
             name = str(key)
             if value is None:
-                field = cls.model_fields.get(name)
-                if field is not None and field.default is None:
-                    raise invalid(name, "is required (or leave the key out)")
+                if name in cls.null_is_error:
+                    raise invalid(name, "is required (give it a value or leave the key out)")
                 continue
             out[name] = value
         return out
@@ -174,7 +174,7 @@ def _reason(error: ErrorDetails) -> str:
         return f"must be one of {choices}; got {got!r}"
     if kind in ("model_type", "model_attributes_type", "dict_type"):
         return f"must be a mapping, got {got!r}"
-    if kind in ("list_type", "too_short"):
+    if kind in ("list_type", "tuple_type", "too_short"):
         return "must be a non-empty list"
     return str(error["msg"])  # pydantic's own words, for a kind no file here produces today
 
