@@ -330,8 +330,8 @@ def _write_json(path: Path, data: Any) -> None:
 
 
 def _cmd_schema(args: argparse.Namespace) -> int:
-    from planner_service.config import config_schema
-    from swarm_common.scenario import scenario_schema
+    from planner_service.config_file import config_schema
+    from swarm_common.scenario_file import scenario_schema
 
     schema = scenario_schema() if args.file == "scenario" else config_schema()
     if args.out is None:

@@ -18,15 +18,10 @@ import pytest
 import yaml
 
 from planner_service.cli import main
-from planner_service.config import config_schema, load_config
-from swarm_common.scenario import (
-    PlannerParams,
-    PlannerSection,
-    Rules,
-    RulesSection,
-    load_scenario,
-    scenario_schema,
-)
+from planner_service.config import load_config
+from planner_service.config_file import config_schema
+from swarm_common.scenario import PlannerParams, Rules, load_scenario
+from swarm_common.scenario_file import PlannerSection, RulesSection, scenario_schema
 from swarm_common.yamlfields import ConfigError
 
 from ..conftest import ROOT
@@ -266,3 +261,22 @@ def test_schema_command_as_a_process() -> None:
     schema = json.loads(r.stdout)
     assert schema["$schema"] == "https://json-schema.org/draft/2020-12/schema"
     assert "links" in schema["required"] and schema["additionalProperties"] is False
+
+
+def test_only_readers_of_files_import_pydantic_and_the_sim_never_the_daemon() -> None:
+    """The planning child (spawned, 1-3 s of imports) and the sim's world use the dataclasses;
+    the models and pydantic load with the first file read. The sim reads scenarios without the
+    daemon's package."""
+    dataclasses_only = (
+        "import sys, planner_service.plan_worker, sim.world, sim.vehicle\n"
+        "assert not [m for m in sys.modules if m.startswith('pydantic')], 'pydantic'\n"
+    )
+    sim_reads_a_scenario = (
+        "import sys, sim.cli\n"
+        "from swarm_common.scenario import load_scenario\n"
+        f"load_scenario({str(PAPER)!r})\n"
+        "assert not [m for m in sys.modules if m.startswith('planner_service')], 'daemon'\n"
+    )
+    for code in (dataclasses_only, sim_reads_a_scenario):
+        r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+        assert r.returncode == 0, r.stderr
