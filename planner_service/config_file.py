@@ -13,7 +13,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
-from pydantic import AfterValidator, Field, model_validator
+from pydantic import AfterValidator, ConfigDict, Field, model_validator
 
 from planner_service.config import (
     DEFAULT_CONTROL_SOCKET,
@@ -81,8 +81,6 @@ def config_schema() -> dict[str, Any]:
     )
 
 
-
-
 def _endpoint_text(text: str) -> str:
     parse_endpoint(text)  # its ValueError says why
     return text
@@ -138,6 +136,8 @@ class OwnUavSection(Section):
 class EnemySection(Section):
     """An enemy, tracked by GLOBAL_POSITION_INT from a sysid and/or ADSB_VEHICLE by ICAO."""
 
+    model_config = ConfigDict(json_schema_extra={"anyOf": [{"required": ["sysid"]},
+                                                           {"required": ["icao"]}]})  # fmt: skip
     null_is_error = frozenset({"sysid", "icao"})
 
     id: Text
@@ -157,6 +157,9 @@ class EnemySection(Section):
 class ServicePlannerSection(Section):
     """A scenario file for rules and parameters, with inline overrides."""
 
+    model_config = ConfigDict(json_schema_extra={"anyOf": [
+        {"required": ["scenario"]}, {"required": ["speed_mps", "area_half_width_km", "altitude_m"]}
+    ]})  # fmt: skip
     null_is_error = frozenset({"scenario", "rules", "params", "algorithm", "cycle_timeout_s"})
 
     scenario: Text | None = None
@@ -196,6 +199,7 @@ class ServicePlannerSection(Section):
                 turn_rate_dps=s.turn_rate_dps,
             )  # fmt: skip
         else:
+            # _base made sure of them
             assert self.speed_mps and self.area_half_width_km and self.altitude_m is not None
             base = PlannerConfig(
                 Rules(),
@@ -268,10 +272,12 @@ class TracksSection(Section):
 class SigningSection(Section):
     """MAVLink 2 signing on every link; no key_file, no signing."""
 
+    model_config = ConfigDict(json_schema_extra={"dependentRequired": {"require": ["key_file"]}})
+
     key_file: Text | None = None
     """The shared 32-byte key (mode 0600); relative to this file."""
     require: Flag = True
-    """Drop unsigned packets (true) or only sign ours (false)."""
+    """True: unsigned packets are dropped; false: accepted (badly signed ones never are)."""
 
     @model_validator(mode="after")
     def _key(self) -> SigningSection:
@@ -291,6 +297,10 @@ class SigningSection(Section):
 
 class RecordsSection(Section):
     """Flight records (a .tlog and a planner log per run); no dir, none kept."""
+
+    model_config = ConfigDict(
+        json_schema_extra={"dependentRequired": {"keep": ["dir"], "max_mb": ["dir"]}}
+    )
 
     dir: Text | None = None
     """Where they go; relative to this file."""

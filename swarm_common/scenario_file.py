@@ -109,7 +109,6 @@ def identity_problem(
     return None
 
 
-
 Sysid = Annotated[Whole, Field(ge=1, le=255)]
 Icao = Annotated[Whole, Field(ge=1, le=0xFFFFFF)]
 Heading = Annotated[Number, Field(ge=-360, le=360)]

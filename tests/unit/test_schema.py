@@ -93,6 +93,9 @@ def test_the_scenario_schema_rejects_bad_files(old: str, new: str) -> None:
         ("autopilot_flavour: px4", "autopilot_flavour: inav"),
         ("  keep: 20", "  keep: 0"),
         ("{id: UAV2, sysid: 3, target: ENEMY2}", "{id: UAV2, sysid: 3, target: ENEMY2, x: 1}"),
+        ("{id: ENEMY3, sysid: 104, icao: 0xE0A004}", "{id: ENEMY3}"),
+        ("  dir: /var/log/planner-service", "  # dir:"),
+        ("  scenario: scenario-paper.yaml", "  speed_mps: 200"),
     ],
 )
 def test_the_config_schema_rejects_bad_files(old: str, new: str) -> None:
