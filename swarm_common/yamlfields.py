@@ -106,7 +106,7 @@ def reason_for_any_error(reason: str) -> WrapValidator:
         try:
             return handler(value)
         except ValidationError:
-            raise invalid("", f"{reason}, got {value!r}") from None
+            raise invalid("", f"{reason}, got {_shown(value)}") from None
 
     return WrapValidator(wrap)
 
@@ -135,7 +135,13 @@ def _key(error: ErrorDetails) -> str:
 
 
 def _number(x: Any) -> str:
-    return f"{x:g}" if isinstance(x, float) else str(x)
+    return f"{x:g}" if isinstance(x, float) else _shown(x)
+
+
+def _shown(value: Any, limit: int = 60) -> str:
+    """``repr`` of a value from the file, cut short (a whole list pasted in the wrong place)."""
+    text = repr(value)
+    return text if len(text) <= limit else f"{text[: limit - 3]}..."
 
 
 def _reason(error: ErrorDetails) -> str:
@@ -158,22 +164,22 @@ def _reason(error: ErrorDetails) -> str:
     if kind == "extra_forbidden":
         return "unknown key (check the spelling)"
     if kind == "finite_number":
-        return f"must be finite, got {got!r}"
+        return f"must be finite, got {_shown(got)}"
     if kind.startswith("float"):
-        return f"must be a number, got {got!r}"
+        return f"must be a number, got {_shown(got)}"
     if kind.startswith("int"):
-        return f"must be a whole number, got {got!r}"
+        return f"must be a whole number, got {_shown(got)}"
     if kind.startswith("bool"):
-        return f"must be true or false, got {got!r}"
+        return f"must be true or false, got {_shown(got)}"
     if kind in ("string_type", "string_too_short"):
-        return f"must be a non-empty string, got {got!r}"
+        return f"must be a non-empty string, got {_shown(got)}"
     if kind == "string_too_long":
-        return f"must be at most {ctx['max_length']} characters, got {got!r}"
+        return f"must be at most {ctx['max_length']} characters, got {_shown(got)}"
     if kind == "literal_error":
         choices = str(ctx["expected"]).replace(" or ", ", ").replace("'", "")
-        return f"must be one of {choices}; got {got!r}"
+        return f"must be one of {choices}; got {_shown(got)}"
     if kind in ("model_type", "model_attributes_type", "dict_type"):
-        return f"must be a mapping, got {got!r}"
+        return f"must be a mapping, got {_shown(got)}"
     if kind in ("list_type", "tuple_type", "too_short"):
         return "must be a non-empty list"
     return str(error["msg"])  # pydantic's own words, for a kind no file here produces today

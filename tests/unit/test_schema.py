@@ -283,3 +283,24 @@ def test_only_readers_of_files_import_pydantic_and_the_sim_never_the_daemon() ->
     for code in (dataclasses_only, sim_reads_a_scenario):
         r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
         assert r.returncode == 0, r.stderr
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "key", "reason"),
+    [
+        ("speed_mps: 200.0", "speed_mps: " + "9" * 400, "speed_mps", "must be a number"),
+        ("weights: [0.2, 0.2, 0.3, 0.3]", "weights: &w [*w]", "planner.weights", "four"),
+        ("name: paper-4v4", "name: !!python/object:os.system ls", "", "not valid YAML at line 4"),
+        ("name: paper-4v4", "name: 2024-01-01", "name", "must be a non-empty string"),
+        ("name: paper-4v4", "name: paper-4v4\n1: one", "1", "unknown key"),
+        ("own:\n", "own: {UAV0: 1}\nown_as_list:\n", "own", "must be a non-empty list"),
+    ],
+)
+def test_wild_values_are_config_errors_cut_short(
+    tmp_path: Path, old: str, new: str, key: str, reason: str
+) -> None:
+    path = write(tmp_path, PAPER, old, new)
+    with pytest.raises(ConfigError) as err:
+        load_scenario(path)
+    assert (err.value.key, reason in err.value.reason) == (key, True), str(err.value)
+    assert len(str(err.value)) < len(str(path)) + 160
