@@ -55,6 +55,8 @@ def load_yaml_mapping(path: str | Path) -> Mapping[str, Any]:
         mark = getattr(exc, "problem_mark", None)
         at = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
         raise ConfigError(p, "", f"not valid YAML{at}: {getattr(exc, 'problem', exc)}") from exc
+    except RecursionError:
+        raise ConfigError(p, "", "not usable YAML: nested too deeply") from None
     if not isinstance(data, Mapping):
         raise ConfigError(p, "", "the top level must be a mapping of keys to values")
     return data

@@ -217,6 +217,7 @@ def test_an_error_in_the_named_scenario_names_that_file(tmp_path: Path) -> None:
         ("", "the top level must be a mapping"),
         ("just words\n", "the top level must be a mapping"),
         (b"\xff\xfe\x00", "cannot read file"),
+        ("name: " + "[" * 5000 + "]" * 5000, "nested too deeply"),
     ],
 )
 def test_unreadable_files_are_config_errors(tmp_path: Path, text: str | bytes, reason: str) -> None:
