@@ -1,5 +1,8 @@
 """The service's configuration: ``config/planner.yaml`` -> typed, validated dataclasses.
 
+The file's shape and rules are pydantic models (``planner_service.config_file``), which also
+give its JSON Schema (``planner-service schema config``).
+
 Validated whole at start, before any socket is opened; every error names the file, the dotted key
 and the reason (``swarm_common.yamlfields.ConfigError``), and ``planner-service run`` exits 2 on it.
 The planner's rules and parameters may come from a scenario file (``planner.scenario``), so that the
@@ -11,28 +14,13 @@ from __future__ import annotations
 
 import ipaddress
 import logging
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 
-from swarm_common.scenario import (
-    GeoOrigin,
-    PlannerParams,
-    Rules,
-    check_assignment,
-    default_turn_rate_dps,
-    load_scenario,
-    read_assignment,
-    read_origin,
-    read_planner_params,
-    read_rules,
-    read_target,
-)
-from swarm_common.signing import KeyFileError, Signing, load_key
-from swarm_common.yamlfields import ConfigError, Fields, load_yaml_mapping
+from swarm_common.scenario import GeoOrigin, PlannerParams, Rules
+from swarm_common.signing import Signing
 
-FLAVOURS = ("px4", "generic", "ardupilot")
 LINK_MODES = ("udpin", "udpout")
-LOG_LEVELS = ("DEBUG", "INFO", "WARNING", "ERROR")
 DEFAULT_CONTROL_SOCKET = "/run/planner-service/control.sock"
 DEFAULT_WEB_PORT = 8470
 
@@ -184,47 +172,6 @@ class Config:
         return int(logging.getLevelName(self.log_level))
 
 
-def load_config(path: str | Path) -> Config:
-    """Read and validate the service configuration; raises ConfigError."""
-    f = Fields(load_yaml_mapping(path), path)
-    identity = _read_identity(f.section("identity", required=False))
-    links = tuple(_read_link(s) for s in f.sections("links"))
-    origin = read_origin(f.section("origin"))
-    planner = _read_planner(f.section("planner"), Path(path))
-    # Top-level as in a scenario file; absent, the scenario's (planner.scenario), else fixed.
-    params = planner.params
-    assignment, gain = read_assignment(f, params.assignment, params.reassign_gain_s)
-    own = tuple(_read_own(s, assignment) for s in f.sections("own"))
-    enemies = tuple(_read_enemy(s) for s in f.sections("enemies"))
-    planner = replace(
-        planner,
-        params=replace(params, assignment=assignment, reassign_gain_s=gain),
-        pins=tuple((u.id, u.target) for u in own if u.target),
-    )
-    tracks = _read_tracks(f.section("tracks", required=False))
-    config = Config(
-        path=str(path),
-        identity=identity,
-        links=links,
-        autopilot_flavour=f.string("autopilot_flavour", "px4", choices=FLAVOURS),
-        origin=origin,
-        own=own,
-        enemies=enemies,
-        planner=planner,
-        dt_s=f.number("dt_s", planner.params.dt_s, lo=0.05, hi=60.0),
-        tracks=tracks,
-        control_socket=Path(f.string("control_socket", DEFAULT_CONTROL_SOCKET)),
-        log_level=f.string("log_level", "INFO", choices=LOG_LEVELS),
-        time_scale=f.number("time_scale", 1.0, lo=0.0, lo_open=True, hi=1000.0),
-        signing=_read_signing(f.section("signing", required=False), Path(path)),
-        records=_read_records(f.section("records", required=False), Path(path)),
-        web=_read_web(f.section("web")) if f.has("web") else None,
-    )
-    f.reject_unknown()
-    _check_identities(config, path)
-    return config
-
-
 def _address(
     host: str, port_text: str, lowest_port: int
 ) -> tuple[ipaddress.IPv4Address | ipaddress.IPv6Address, int]:
@@ -258,135 +205,6 @@ def parse_endpoint(text: str) -> Endpoint:
     return Endpoint(mode, str(ip), port)
 
 
-def _read_identity(f: Fields) -> Identity:
-    identity = Identity(
-        sysid=f.integer("sysid", 245, lo=1, hi=255),
-        compid=f.integer("compid", 190, lo=1, hi=255),
-    )
-    f.reject_unknown()
-    return identity
-
-
-def _read_link(f: Fields) -> LinkConfig:
-    url = f.string("url")
-    try:
-        endpoint = parse_endpoint(url)
-    except ValueError as exc:
-        raise f.error("url", str(exc)) from None
-    d = LinkConfig(endpoint)
-    link = LinkConfig(
-        endpoint=endpoint,
-        mission_timeout_s=f.number("mission_timeout_s", d.mission_timeout_s, lo=0.05, hi=60.0),
-        item_timeout_s=f.number("item_timeout_s", d.item_timeout_s, lo=0.05, hi=60.0),
-        retries=f.integer("retries", d.retries, lo=0, hi=100),
-    )
-    f.reject_unknown()
-    return link
-
-
-def _read_own(f: Fields, assignment: str) -> OwnUavConfig:
-    uav = OwnUavConfig(
-        id=f.string("id"),
-        sysid=f.integer("sysid", lo=1, hi=255),
-        target=read_target(f, assignment),
-        compid=f.integer("compid", 1, lo=1, hi=255),
-    )
-    f.reject_unknown()
-    return uav
-
-
-def _read_enemy(f: Fields) -> EnemyConfig:
-    enemy = EnemyConfig(
-        id=f.string("id"),
-        sysid=f.integer("sysid", lo=1, hi=255) if f.has("sysid") else None,
-        icao=f.integer("icao", lo=1, hi=0xFFFFFF) if f.has("icao") else None,
-    )
-    if enemy.sysid is None and enemy.icao is None:
-        raise f.error(
-            "id", "an enemy needs a sysid (GLOBAL_POSITION_INT) or an icao (ADSB_VEHICLE)"
-        )
-    f.reject_unknown()
-    return enemy
-
-
-def _read_planner(f: Fields, config_path: Path) -> PlannerConfig:
-    """The scenario file (if named) gives the base; inline keys override it."""
-    if f.has("scenario"):
-        scenario_path = config_path.parent / f.string("scenario")
-        s = load_scenario(scenario_path)  # its own errors name the scenario file
-        base = PlannerConfig(
-            s.rules, s.planner, s.speed_mps, s.area_half_width_km, s.altitude_m,
-            turn_rate_dps=s.turn_rate_dps,
-        )  # fmt: skip
-    else:
-        speed = f.number("speed_mps", lo=0.0, lo_open=True, hi=2000.0)
-        base = PlannerConfig(
-            Rules(),
-            PlannerParams(),
-            speed_mps=speed,
-            area_half_width_km=f.number("area_half_width_km", lo=0.0, lo_open=True, hi=1000.0),
-            altitude_m=f.number("altitude_m", lo=0.0, hi=20000.0),
-            turn_rate_dps=default_turn_rate_dps(Rules(), speed),
-        )
-    rules = read_rules(f.section("rules")) if f.has("rules") else base.rules
-    params = read_planner_params(f.section("params")) if f.has("params") else base.params
-    if f.has("algorithm"):
-        params = replace(params, algorithm=f.string("algorithm", choices=("ifa", "fa")))
-    planner = PlannerConfig(
-        rules=rules,
-        params=params,
-        speed_mps=f.number("speed_mps", base.speed_mps, lo=0.0, lo_open=True, hi=2000.0),
-        area_half_width_km=f.number(
-            "area_half_width_km", base.area_half_width_km, lo=0.0, lo_open=True, hi=1000.0
-        ),
-        altitude_m=f.number("altitude_m", base.altitude_m, lo=0.0, hi=20000.0),
-        seed=f.integer("seed", 1, lo=0),
-        upload_tolerance_m=f.number("upload_tolerance_m", 25.0, lo=0.0, hi=10000.0),
-        cycle_timeout_s=f.number("cycle_timeout_s", lo=0.0, lo_open=True, hi=600.0)
-        if f.has("cycle_timeout_s")
-        else None,
-        turn_rate_dps=f.number("turn_rate_dps", base.turn_rate_dps, lo=0.0, lo_open=True, hi=360.0),
-    )
-    f.reject_unknown()
-    return planner
-
-
-def _read_signing(f: Fields, config_path: Path) -> Signing | None:
-    """``signing: {key_file, require}``; no section (or no key_file) means no signing."""
-    if not f.has("key_file"):
-        if f.has("require"):
-            raise f.error("require", "needs signing.key_file (the shared 32-byte key)")
-        f.reject_unknown()
-        return None
-    key_file = config_path.parent / f.string("key_file")
-    require = f.boolean("require", True)
-    f.reject_unknown()
-    try:
-        key = load_key(key_file)
-    except KeyFileError as exc:
-        raise f.error("key_file", str(exc)) from None
-    return Signing(key, require=require)
-
-
-def _read_records(f: Fields, config_path: Path) -> RecordsConfig | None:
-    """``records: {dir, keep, max_mb}``; no section (or no dir) means no records. A relative
-    dir is relative to the configuration file."""
-    if not f.has("dir"):
-        for key in ("keep", "max_mb"):
-            if f.has(key):
-                raise f.error(key, "needs records.dir (where the flight records go)")
-        f.reject_unknown()
-        return None
-    d = RecordsConfig(Path())
-    records = RecordsConfig(
-        dir=config_path.parent / f.string("dir"),
-        keep=f.integer("keep", d.keep, lo=1, hi=100000),
-        max_mb=f.number("max_mb", d.max_mb, lo=0.01, hi=1e6),
-    )
-    f.reject_unknown()
-    return records
-
-
 def parse_listen(text: str, *, allow_remote: bool = False) -> tuple[str, int]:
     """``HOST:PORT`` (``[::1]:PORT`` for IPv6) -> (host, port); ValueError says why. A host that
     is not loopback is refused unless ``allow_remote``."""
@@ -402,67 +220,8 @@ def parse_listen(text: str, *, allow_remote: bool = False) -> tuple[str, int]:
     return str(ip), port
 
 
-def _read_web(f: Fields) -> WebConfig:
-    allow_remote = f.boolean("allow_remote", False)
-    listen = f.string("listen", f"127.0.0.1:{DEFAULT_WEB_PORT}")
-    try:
-        host, port = parse_listen(listen, allow_remote=allow_remote)
-    except ValueError as exc:
-        raise f.error("listen", str(exc)) from None
-    f.reject_unknown()
-    return WebConfig(host, port, allow_remote)
+def load_config(path: str | Path) -> Config:
+    """Read and validate the service configuration; raises ConfigError."""
+    from planner_service.config_file import read_config  # pydantic only where files are read
 
-
-def _read_tracks(f: Fields) -> TrackLimits:
-    if f.has("enemy_extrapolate_s"):
-        raise f.error(
-            "enemy_extrapolate_s",
-            "replaced by enemy_fresh_s and enemy_coast_s: a silent enemy is no longer dropped "
-            "(it coasts, then is held as a lost track)",
-        )
-    d = TrackLimits()
-    fresh = f.number("enemy_fresh_s", d.enemy_fresh_s, lo=0.0, lo_open=True, hi=60.0)
-    limits = TrackLimits(
-        own_silent_s=f.number("own_silent_s", d.own_silent_s, lo=0.1, hi=600.0),
-        enemy_fresh_s=fresh,
-        enemy_coast_s=f.number("enemy_coast_s", d.enemy_coast_s, lo=fresh, hi=600.0),
-        first_reports_wait_s=f.number(
-            "first_reports_wait_s", d.first_reports_wait_s, lo=0.0, hi=3600.0
-        ),
-        max_speed_mps=f.number("max_speed_mps", d.max_speed_mps, lo=1.0, hi=10000.0),
-    )
-    f.reject_unknown()
-    return limits
-
-
-def _check_identities(c: Config, path: str | Path) -> None:
-    ids: set[str] = set()
-    sysids: dict[int, str] = {c.identity.sysid: "identity.sysid"}
-    icaos: set[int] = set()
-    entries: list[tuple[str, str, int | None]] = [
-        *((f"own[{i}]", u.id, u.sysid) for i, u in enumerate(c.own)),
-        *((f"enemies[{i}]", e.id, e.sysid) for i, e in enumerate(c.enemies)),
-    ]
-    for key, ident, sysid in entries:
-        if ident in ids:
-            raise ConfigError(path, f"{key}.id", f"duplicate id {ident!r}")
-        ids.add(ident)
-        if sysid is not None:
-            if sysid in sysids:
-                raise ConfigError(
-                    path, f"{key}.sysid", f"sysid {sysid} already used by {sysids[sysid]}"
-                )
-            sysids[sysid] = key
-    for i, e in enumerate(c.enemies):
-        if e.icao is not None:
-            if e.icao in icaos:
-                raise ConfigError(path, f"enemies[{i}].icao", f"duplicate ICAO address {e.icao:#x}")
-            icaos.add(e.icao)
-    check_assignment(
-        path, [u.target for u in c.own], {e.id for e in c.enemies}, c.planner.params.assignment
-    )
-    seen: set[Endpoint] = set()
-    for i, link in enumerate(c.links):
-        if link.endpoint in seen:
-            raise ConfigError(path, f"links[{i}].url", f"{link.endpoint} is listed twice")
-        seen.add(link.endpoint)
+    return read_config(path)
