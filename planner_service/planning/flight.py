@@ -290,26 +290,35 @@ def _strike_times(
             judged[v, c] = min(judged[v, c], at + after) if hit else judged[v, c]
 
 
-TURN_CHORDS = 4
-"""Chords a wide arc is judged as for the clearance between two moving aircraft (separation):
-an arc's chord less its bulge R (1 - cos(sweep / 2)) is 0.87 km short of the flight through a
-reversal, and two UAVs that both turn each lose that; in four chords it is 65 m."""
+TURN_CHORDS = 4  # by two half-angle steps from the sweep (turn_chords): a power of two
+"""Chords the turn onto the plan (leg 0's arc, from the heading the vehicle has now) is judged
+as for clearances (discs, separation, the escape samples), when it is wide: an arc's chord less
+its bulge R (1 - cos(sweep / 2)) is 0.87 km short of the flight through a reversal, and two UAVs
+that both turn each lose that; in four chords it is 65 m. The later arcs are bounded by eq. 1
+in a feasible plan (30 deg: 33 m) and keep one chord."""
 SPLIT_SWEEP_RAD = _f32(math.radians(45.0))
-"""An arc narrower than this stays one chord (its bulge at most 73 m, a reversal's in four):
-the later legs of plans that keep eq. 1."""
-
-
-PIECES_PER_LEG = TURN_CHORDS + 1  # a leg's arc chords, then its tangent
+"""A turn onto the plan narrower than this stays one chord (its bulge at most 73 m, a
+reversal's in four)."""
 
 
 def clearance_vertex_count(m: int) -> int:
-    return PIECES_PER_LEG * (m + 1) + 2
+    return vertex_count(m) + TURN_CHORDS - 1
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def clearance_piece(i: int, n_pieces: int) -> tuple[int, bool]:
+    """The leg of clearance piece i and whether it is (a chord of) its arc; leg -1 for the
+    run-on after T. Pieces: leg 0's TURN_CHORDS chords, its tangent, then fly's pieces."""
+    if i == n_pieces - 1:
+        return -1, False
+    j = max(i - TURN_CHORDS + 1, 0)  # fly's piece
+    return j // 2, i < TURN_CHORDS or j % 2 == 0
 
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
 def flown_by_any(dur: FloatArray, i: int, v: int) -> bool:
-    """Whether any candidate spends time on piece i of UAV v (an empty piece is a point that
-    the next piece starts from: it needs no judging of its own)."""
+    """Whether any candidate spends time on piece i of UAV v (an arc's piece flown for no time
+    is a point that the next piece starts from: it needs no judging of its own)."""
     longest = ZERO
     for c in range(dur.shape[2]):
         longest = max(longest, dur[i, v, c])
@@ -322,57 +331,57 @@ def turn_chords(
     head_y: FloatArray, sweep: FloatArray, bulge: FloatArray, k: FloatArray, cx: FloatArray,
     cy: FloatArray, cdur: FloatArray, ct0: FloatArray, pad: FloatArray,
 ) -> None:  # fmt: skip
-    """``fly``'s pieces with each wide arc (over SPLIT_SWEEP_RAD) split into TURN_CHORDS chords
-    of equal sweep, each flown in an equal share of the arc's time and padded with its own
-    bulge (0 on the tangents and the run-on): vertices (clearance_vertex_count(m), N, n)
-    P_i, S_i1 .. S_i(K-1), A_i, P_i+1, ..., T, E. The chords' ends lie on the arc,
-    S_ik = C + rot(X - C, s k sweep / K) about the turn's centre C (module docstring). A narrow
-    arc is its first piece, with fly's bulge, and its others are empty (no time, at A): where
-    no candidate turns wide, the terms skip them (``flown_by_any``)."""
-    legs, n_uavs, n = sweep.shape
+    """The clearance pieces: ``fly``'s, with the turn onto the plan split, when wide (over
+    SPLIT_SWEEP_RAD), into TURN_CHORDS chords of equal sweep, each flown in an equal share of
+    the arc's time and padded with its own bulge; every arc's piece padded with its bulge, the
+    tangents and the run-on with 0. Vertices (clearance_vertex_count(m), N, n):
+    O, S_1 .. S_(K-1), A_0, P_1, A_1, ..., T, E, with S_k = C + rot(O - C, s k sweep / K) about
+    the turn's centre C (module docstring). A narrow turn is its first chord, with fly's bulge,
+    and the others are empty (no time, at A_0)."""
+    n_uavs, n = sweep.shape[1], sweep.shape[2]
     radius = k[K_RADIUS]
     parts = TURN_CHORDS
+    shift = parts - 1
     inv_parts = ONE / parts
     for v in range(n_uavs):
-        for leg in range(legs):
-            base = (parts + 1) * leg
-            for c in range(n):
-                x0, y0 = vx[2 * leg, v, c], vy[2 * leg, v, c]
-                ax, ay = vx[2 * leg + 1, v, c], vy[2 * leg + 1, v, c]
-                hx, hy = head_x[leg, v, c], head_y[leg, v, c]
-                dx, dy = vx[2 * leg + 2, v, c] - x0, vy[2 * leg + 2, v, c] - y0
-                s = ONE if hx * dy - hy * dx >= ZERO else -ONE  # the side _leg turned to
-                wide = sweep[leg, v, c] > SPLIT_SWEEP_RAD
-                step = s * sweep[leg, v, c] * inv_parts
-                cos_step, sin_step = np.cos(step), np.sin(step)
-                rx, ry = s * radius * hy, -s * radius * hx  # X - C
-                centre_x, centre_y = x0 - rx, y0 - ry
-                arc_t, arc_t0 = dur[2 * leg, v, c], t0[2 * leg, v, c]
-                share = arc_t * inv_parts
-                chord_pad = radius * (ONE - np.cos(HALF * step))
-                cx[base, v, c], cy[base, v, c] = x0, y0
-                cdur[base, v, c] = share if wide else arc_t
-                ct0[base, v, c] = arc_t0
-                pad[base, v, c] = chord_pad if wide else bulge[leg, v, c]
-                for part in range(1, parts):
-                    rx, ry = rx * cos_step - ry * sin_step, rx * sin_step + ry * cos_step
-                    cx[base + part, v, c] = centre_x + rx if wide else ax
-                    cy[base + part, v, c] = centre_y + ry if wide else ay
-                    cdur[base + part, v, c] = share if wide else ZERO
-                    ct0[base + part, v, c] = arc_t0 + part * share if wide else arc_t0 + arc_t
-                    pad[base + part, v, c] = chord_pad if wide else ZERO
-                # The arc's end is fly's A (the same point, without the rotations' rounding).
-                cx[base + parts, v, c], cy[base + parts, v, c] = ax, ay
-                cdur[base + parts, v, c] = dur[2 * leg + 1, v, c]
-                ct0[base + parts, v, c] = t0[2 * leg + 1, v, c]
-                pad[base + parts, v, c] = ZERO
-        end = (parts + 1) * legs  # T, then the run-on to E
         for c in range(n):
-            cx[end, v, c], cy[end, v, c] = vx[2 * legs, v, c], vy[2 * legs, v, c]
-            cx[end + 1, v, c], cy[end + 1, v, c] = vx[2 * legs + 1, v, c], vy[2 * legs + 1, v, c]
-            cdur[end, v, c] = dur[2 * legs, v, c]
-            ct0[end, v, c] = t0[2 * legs, v, c]
-            pad[end, v, c] = ZERO
+            x0, y0 = vx[0, v, c], vy[0, v, c]
+            ax, ay = vx[1, v, c], vy[1, v, c]
+            hx, hy = head_x[0, v, c], head_y[0, v, c]
+            dx, dy = vx[2, v, c] - x0, vy[2, v, c] - y0
+            s = ONE if hx * dy - hy * dx >= ZERO else -ONE  # the side _leg turned to
+            wide = sweep[0, v, c] > SPLIT_SWEEP_RAD
+            # cos and sin of a quarter of the sweep, and cos of an eighth, by half angles from
+            # fly's cos(sweep / 2) = 1 - bulge / R (square roots vectorise; libm's cos not).
+            cos_half = ONE - bulge[0, v, c] / radius
+            cos_step = np.sqrt(max(HALF * (ONE + cos_half), ZERO))
+            sin_step = s * np.sqrt(max(HALF * (ONE - cos_half), ZERO))
+            cos_eighth = np.sqrt(max(HALF * (ONE + cos_step), ZERO))
+            rx, ry = s * radius * hy, -s * radius * hx  # O - C
+            centre_x, centre_y = x0 - rx, y0 - ry
+            arc_t = dur[0, v, c]
+            share = arc_t * inv_parts
+            chord_pad = radius * (ONE - cos_eighth)
+            cx[0, v, c], cy[0, v, c] = x0, y0
+            cdur[0, v, c] = share if wide else arc_t
+            ct0[0, v, c] = ZERO
+            pad[0, v, c] = chord_pad if wide else bulge[0, v, c]
+            for part in range(1, parts):
+                rx, ry = rx * cos_step - ry * sin_step, rx * sin_step + ry * cos_step
+                cx[part, v, c] = centre_x + rx if wide else ax
+                cy[part, v, c] = centre_y + ry if wide else ay
+                cdur[part, v, c] = share if wide else ZERO
+                ct0[part, v, c] = part * share if wide else arc_t
+                pad[part, v, c] = chord_pad if wide else ZERO
+        # fly's vertices from A_0 on and its pieces from leg 0's tangent on, moved up.
+        for q in range(1, vx.shape[0]):
+            for c in range(n):
+                cx[q + shift, v, c], cy[q + shift, v, c] = vx[q, v, c], vy[q, v, c]
+        for j in range(1, dur.shape[0]):
+            arc = j % 2 == 0 and j < dur.shape[0] - 1
+            for c in range(n):
+                cdur[j + shift, v, c], ct0[j + shift, v, c] = dur[j, v, c], t0[j, v, c]
+                pad[j + shift, v, c] = bulge[j // 2, v, c] if arc else ZERO
 
 
 @numba.njit(cache=True, error_model="numpy")

@@ -40,12 +40,12 @@ from planner_service.planning.flight import (
     K_W_THREAT,
     K_W_YAW,
     ONE,
-    PIECES_PER_LEG,
     TINY,
     TWO,
     U_USED,
     ZERO,
     atan2,
+    clearance_piece,
     flown_by_any,
 )
 from planner_service.planning.problem import (
@@ -161,9 +161,9 @@ def disc_term(
     velocity while the UAV flies the piece (relative motion is a straight line, so eq. 4's
     clamped foot point applies to it: u = -(r · s) / |s|² in [0, 1]), less the piece's pad;
     pieces only up to the strike (``flight``). The pieces are the clearance pieces
-    (``flight.turn_chords``: a wide arc as chords). From it: eq. 12's cost r_j / d on the
-    paper's segments (each the arc and the tangent of one leg), and on every piece the excess
-    over each radius."""
+    (``flight.turn_chords``: a wide turn onto the plan as chords). From it: eq. 12's cost
+    r_j / d on the paper's segments (each the arc and the tangent of one leg), and on every
+    piece the excess over each radius."""
     n_pieces, n_uavs, n = dur.shape
     w_threat, min_sep = k[K_W_THREAT], k[K_MIN_SEPARATION]
     for v in range(n_uavs):
@@ -176,13 +176,12 @@ def disc_term(
             threat = disc[D_THREAT, j, v]
             if missile <= ZERO and keepout <= ZERO and threat <= ZERO:
                 continue  # padding
+            first[:] = BIG  # the nearest over the leg's arc so far
             for i in range(n_pieces):
-                leg, part = i // PIECES_PER_LEG, i % PIECES_PER_LEG
-                if part == 0:
-                    first[:] = BIG  # the nearest over the leg's arc so far
-                tangent = part == PIECES_PER_LEG - 1 or i == n_pieces - 1
-                if not tangent and not flown_by_any(dur, i, v):
-                    continue  # an empty chord of a narrow arc: A, where the tangent starts
+                leg, on_arc = clearance_piece(i, n_pieces)
+                if on_arc and not flown_by_any(dur, i, v):
+                    continue  # an arc's piece that no candidate flies (a narrow turn's chords)
+                tangent = not on_arc
                 for c in range(n):
                     t, d_t = t0[i, v, c], dur[i, v, c]
                     rx = vx[i, v, c] - (x0 + wx * t)
@@ -209,15 +208,16 @@ def disc_term(
                 for c in range(n):
                     rows[R_THREAT, g, c] += max(threat - dist[c], ZERO)
                     rows[R_MIN_THREAT, g, c] = min(rows[R_MIN_THREAT, g, c], dist[c])
-                if i == n_pieces - 1 or leg > used:
+                if leg < 0 or leg > used:
                     continue  # the run-on after T, and unused segments, cost nothing
-                if not tangent:
+                if on_arc:
                     for c in range(n):
                         first[c] = min(first[c], dist[c])
                 else:  # the paper's segment: the leg's arc and tangent together
                     weight = w_threat * threat
                     for c in range(n):
                         rows[R_THREAT_COST, g, c] += weight / max(min(dist[c], first[c]), TINY)
+                        first[c] = BIG
 
 
 # -- the next seconds against an enemy that turns toward us now ---------------------------------
@@ -296,8 +296,7 @@ def separation_term(
     pieces flown at a common time, the closed-form CPA of two straight lines (BlueSky's
     state-based detector: t_cpa = -(r · v) / |v|², clamped to the common window), less the
     pieces' pads. Planned UAVs against each other and against the fixed tracks. The pieces are
-    the clearance pieces (``flight.turn_chords``): each arc as chords of a quarter of its
-    sweep, each padded with its own bulge."""
+    the clearance pieces (``flight.turn_chords``: a wide turn onto the plan as four chords)."""
     n_pieces, n_uavs, n = dur.shape
     horizon, min_sep = k[K_HORIZON], k[K_MIN_SEPARATION]
     # When each piece starts at the earliest and ends at the latest over the population: two

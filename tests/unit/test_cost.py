@@ -395,7 +395,7 @@ def reference(p: HorizonProblem, offsets: np.ndarray) -> dict[str, float]:
             side = math.copysign(1.0, math.cos(heading) * (end - start)[1]
                                  - math.sin(heading) * (end - start)[0])  # fmt: skip
             centre = start + side * radius * np.array([-math.sin(heading), math.cos(heading)])
-            parts = TURN_CHORDS if sweep > SPLIT_SWEEP_RAD else 1  # a wide arc in chords
+            parts = TURN_CHORDS if leg == 0 and sweep > SPLIT_SWEEP_RAD else 1  # a wide turn
             for part in range(1, parts):
                 turn = side * sweep * part / parts
                 cos, sin = math.cos(turn), math.sin(turn)
