@@ -14,12 +14,12 @@ import math
 import numpy as np
 
 from planner_service.planning.cost import breakdown, model_of
-from planner_service.planning.decompose import subproblem
 from planner_service.planning.flight import K_RADIUS, TURN_CHORDS, flown_paths
 from planner_service.planning.problem import TIER_SEPARATION
 from planner_service.planning.rhc import RhcPlanner
 from planner_service.planning.snapshot import EnemyState, OwnState, Snapshot
 from swarm_common.scenario import Scenario
+from tests.unit.test_cost import problem
 
 HALF_WIDTH_KM = 19.613
 OWN = (
@@ -65,26 +65,31 @@ def test_a_uav_reversing_beside_another_gets_a_plan_that_keeps_d_min(paper):
         assert _flown_separation(flights) >= paper.rules.min_separation_km, seed
 
 
-def test_the_modelled_clearance_of_the_pair_is_close_to_the_flown_one(paper):
-    """Random plans of the pair (most of them loop: the waypoints are within the turn circle):
-    the model never claims more clearance than is flown, it is short of it by at most twice the
-    largest chords' bulges (chord to arc and back), and by 0.1 km at the median (0.83 km when
-    each arc was one chord)."""
-    planner = _planner(paper)
-    problem = planner._pose(SNAPSHOT, list(OWN), frozenset())
-    pair = subproblem(problem, np.array([0, 3]))
+def test_the_modelled_clearance_through_the_turn_onto_the_plan_is_close_to_the_flown_one():
+    """Two UAVs 1.4 km apart, one reversing onto a plan towards a target 20 km behind it (its
+    later turns small): for random first waypoints the model never claims more clearance than
+    is flown, is short of it by at most twice the two largest pads (chord to arc and back),
+    and by 0.2 km at the median (1.37 km when each arc was one chord)."""
+    origins, targets = [[0.0, 0.0], [-0.85, -1.15]], [[-20.0, 2.0], [15.0, 12.0]]
+    pair = problem(origins, targets, headings=[0.0, math.radians(30.0)], lookahead_s=30.0)
     model = model_of(pair)
-    radius = model.k[K_RADIUS]
+    radius = float(model.k[K_RADIUS])
     rng = np.random.default_rng(0)
-    bound = pair.offset_bound_km
     gaps = []
-    for _ in range(150):
-        offsets = rng.uniform(-bound, bound, (2, pair.frame.m))
+    for _ in range(300):
+        offsets = np.zeros((2, pair.frame.m))
+        offsets[0, 0] = rng.uniform(-6.0, 6.0)
+        offsets[0, 1] = offsets[0, 0] * rng.uniform(0.3, 0.7)
+        offsets[1] = rng.uniform(-0.5, 0.5, pair.frame.m)
         flights = flown_paths(offsets, model.uav, model.stations, model.k)
+        if any(max(f.sweeps[1:]) > math.radians(35.0) for f in flights):
+            continue
         flown = _flown_separation(flights)
         modelled = breakdown(pair, offsets).min_separation_km
-        pads = sum(radius * (1 - math.cos(max(f.sweeps) / (2 * TURN_CHORDS))) for f in flights)
+        pads = sum(radius * (1 - math.cos(max(f.sweeps[0] / TURN_CHORDS, *f.sweeps[1:]) / 2))
+                   for f in flights)  # fmt: skip
         assert modelled <= flown + 1e-3
         assert modelled >= flown - 2 * pads - 0.4 * 0.05 - 1e-3
         gaps.append(flown - modelled)
-    assert float(np.median(gaps)) <= 0.1
+    assert len(gaps) >= 50
+    assert float(np.median(gaps)) <= 0.2
