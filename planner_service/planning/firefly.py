@@ -45,6 +45,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from planner_service.planning.equal_step import FloatArray
@@ -121,7 +122,9 @@ def deb_order(cost: FloatArray, violation: FloatArray) -> np.ndarray:
     return np.lexsort((cost, *tiers[::-1]), axis=-1)
 
 
-def normalised_sq_distances(u: FloatArray, dims: np.ndarray | None = None) -> FloatArray:
+def normalised_sq_distances(
+    u: FloatArray, dims: np.ndarray | None = None, clip: bool = True
+) -> FloatArray:
     """r_ij² = |u_i - u_j|² / D for all pairs, (n, n), as one matrix product; for u (G, n, W)
     of G searches (``dims`` (G,) their D, the columns past it zero), (G, n, n).
 
@@ -146,7 +149,8 @@ def normalised_sq_distances(u: FloatArray, dims: np.ndarray | None = None) -> Fl
     b_t[..., d, :] = 1.0
     b_t[..., d + 1, :] = sq_norm
     d2 = a @ b_t
-    np.maximum(d2, 0.0, out=d2)  # rounding can leave -1e-8 where u_i = u_j
+    if clip:
+        np.maximum(d2, 0.0, out=d2)  # rounding can leave -1e-8 where u_i = u_j
     return d2
 
 
@@ -155,20 +159,72 @@ def crowded_subgroups(sq_dist: FloatArray, d_near: float, fraction: float) -> np
     others. ``sq_dist`` are squared distances in the unit of ``d_near``, (n, n) or (G, n, n)."""
     if sq_dist.ndim == 2:
         return crowded_subgroups(sq_dist[None], d_near, fraction)[0]
-    g, n, _ = sq_dist.shape
-    near = sq_dist < d_near * d_near
-    limit = n * fraction
-    # Every firefly is within d_near of itself: count the others only. A crowded firefly alone
-    # has more than n·C near pairs, so few near pairs in all settles it without the row sums.
-    itself = near.reshape(g, n * n)[:, :: n + 1]
-    if np.count_nonzero(near) - np.count_nonzero(itself) <= limit:
-        return np.zeros((g, n), dtype=bool)
-    # Counted by products with float32 0/1 (exact up to 2^24): faster than reductions.
-    adjacent = near.astype(np.float32)
-    crowded = adjacent @ np.ones(n, dtype=np.float32) - itself > limit
-    if not crowded.any():
-        return crowded
-    return crowded | ((crowded.astype(np.float32)[:, None, :] @ adjacent)[:, 0, :] > 0.0)
+    sq = np.ascontiguousarray(sq_dist, dtype=np.float32)
+    out = np.zeros(sq.shape[:2], dtype=np.bool_)
+    _crowded(sq, np.float32(d_near * d_near), np.float32(sq.shape[1] * fraction), out)
+    return out
+
+
+@numba.njit(cache=True, error_model="numpy", nogil=True)
+def _crowded(sq: FloatArray, near_sq: np.float32, limit: np.float32, out: np.ndarray) -> None:
+    """``crowded_subgroups`` into ``out`` (G, n), on squared distances (G, n, n) in float32 (a
+    negative one read as 0): i is crowded with more than ``limit`` others j at
+    max(sq_ij, 0) < ``near_sq``, and re-drawn with every k at max(sq_ik, 0) < near_sq."""
+    g, n, _ = sq.shape
+    zero = np.float32(0.0)
+    crowded = np.zeros(n, dtype=np.bool_)
+    for s in range(g):
+        some = False
+        for i in range(n):
+            count = 0
+            for j in range(n):
+                count += max(sq[s, i, j], zero) < near_sq
+            count -= max(sq[s, i, i], zero) < near_sq  # the others only
+            crowded[i] = np.float32(count) > limit
+            some = some or crowded[i]
+        if not some:
+            continue
+        for i in range(n):
+            if crowded[i]:
+                out[s, i] = True
+                for k in range(n):
+                    if max(sq[s, i, k], zero) < near_sq:
+                        out[s, k] = True
+
+
+@numba.njit(cache=True, error_model="numpy", nogil=True)
+def attraction(
+    sq: FloatArray,
+    log_light: FloatArray,
+    gamma: np.float32,
+    followed: np.ndarray,
+    attracted: np.ndarray,
+    sq_followed: FloatArray,
+) -> None:
+    """Eq. 14 in logs for every firefly i of every search (sq (G, n, n) float32 squared
+    distances, a negative one read as 0; log_light (G, n) float32 ln I_j0): the j != i that
+    maximises ln I_j - γ r_ij (the first such), whether it is brighter there than i itself
+    (ln I_j - γ r_ij > ln I_i), and its max(sq_ij, 0), into ``followed``, ``attracted`` and
+    ``sq_followed`` (G, n). One pass over the distances, where the same in numpy took a pass
+    per operation over (G, n, n) arrays (sqrt, scale, subtract, the diagonal, argmax, take)."""
+    g, n, _ = sq.shape
+    zero = np.float32(0.0)
+    scaled = gamma != np.float32(1.0)
+    score = np.empty(n, dtype=np.float32)
+    for s in range(g):
+        for i in range(n):
+            for j in range(n):
+                r = np.sqrt(max(sq[s, i, j], zero))
+                if scaled:
+                    r = r * gamma
+                score[j] = log_light[s, j] - r
+            best, at = np.float32(-np.inf), 0
+            for j in range(n):
+                if j != i and score[j] > best:
+                    best, at = score[j], j
+            followed[s, i] = at
+            attracted[s, i] = best > log_light[s, i]
+            sq_followed[s, i] = max(sq[s, i, at], zero)
 
 
 def _keys(cost: FloatArray, violation: FloatArray) -> FloatArray:
@@ -259,8 +315,7 @@ class FireflyOptimizer:
         history = [best_key.copy()]
         d_near_unit = s.d_near / 1000.0  # r_ij is already relative to the bound
         reinitialised = np.zeros(g, dtype=int)
-        # Flat indices into (G, n, n) and (G, n) arrays: row (g, i) of each, and each search.
-        rows_flat = (searches[:, None] * n + np.arange(n)[None, :]) * n
+        # Flat indices into (G, n) arrays: each search's first firefly.
         firefly_flat = searches[:, None] * n
         padded = bool((dims < width).any())  # some searches leave columns unused
         # ln I_i0 by rank, in float32 like the distances it is compared with.
@@ -268,7 +323,11 @@ class FireflyOptimizer:
             np.log(brightness(np.arange(n))).astype(np.float32), (g, n)
         )
         log_light = np.empty((g, n), dtype=np.float32)
-        neg_gamma = np.float32(-s.gamma)
+        neg_gamma, gamma = np.float32(-s.gamma), np.float32(s.gamma)
+        near_sq, limit = np.float32(d_near_unit * d_near_unit), np.float32(n * s.subgroup_fraction)
+        j = np.empty((g, n), dtype=np.int64)
+        attracted = np.empty((g, n), dtype=np.bool_)
+        sq_followed = np.empty((g, n), dtype=np.float32)
         done = t_max
         for k in range(t_max):
             if deadline is not None and time.monotonic() >= deadline:
@@ -276,27 +335,18 @@ class FireflyOptimizer:
                 break
             log_light.put(firefly_flat + order, log_light_by_rank)
             elite = order[:, 0]
-            sq = normalised_sq_distances(u[0], dims)[None] if g == 1 else (
-                normalised_sq_distances(u, dims))  # fmt: skip
+            sq = normalised_sq_distances(u[0], dims, clip=False)[None] if g == 1 else (
+                normalised_sq_distances(u, dims, clip=False))  # fmt: skip
             # 4.2.1 on the positions the last location update produced: crowded subgroups
             # are re-drawn now, evaluated with this iteration's moves, and join the next
             # attraction round (the elite is never re-drawn).
-            redraw = (
-                crowded_subgroups(sq, d_near_unit, s.subgroup_fraction)
-                if s.variant == "ifa"
-                else np.zeros((g, n), dtype=bool)
-            )
+            redraw = np.zeros((g, n), dtype=np.bool_)
+            if s.variant == "ifa":
+                _crowded(sq, near_sq, limit, redraw)
             redraw[searches, elite] = False
             # Eq. 14 in logs: argmax_j I_j exp(-γ r_ij) = argmax_j (ln I_j - γ r_ij).
-            score = np.sqrt(sq)
-            if s.gamma != 1.0:
-                score *= np.float32(s.gamma)
-            np.subtract(log_light[:, None, :], score, out=score)  # row i: ln I_j - γ r_ij
-            score.reshape(g, n * n)[:, :: n + 1] = -np.inf  # nobody follows itself
-            j = score.argmax(axis=2)
-            followed = rows_flat + j
-            attracted = score.take(followed) > log_light
-            beta = np.exp(sq.take(followed) * neg_gamma)
+            attraction(sq, log_light, gamma, j, attracted, sq_followed)
+            beta = np.exp(sq_followed * neg_gamma)
             if s.beta0 != 1.0:
                 beta *= np.float32(s.beta0)  # eq. 17
             # One draw per coordinate serves both moves, since a firefly makes only one of

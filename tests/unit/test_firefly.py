@@ -6,6 +6,7 @@ import pytest
 from planner_service.planning.firefly import (
     FireflyOptimizer,
     FireflySettings,
+    attraction,
     brightness,
     crowded_subgroups,
     deb_order,
@@ -102,3 +103,52 @@ def test_initial_seed_is_used():
 def test_bad_settings_are_refused():
     with pytest.raises(ValueError, match="variant"):
         FireflySettings(variant="pso")
+
+
+def _numpy_attraction(sq, log_light, gamma):
+    """Eq. 14 as the optimiser wrote it in numpy before ``attraction``: one pass per operation
+    over (G, n, n)."""
+    g, n, _ = sq.shape
+    sq = np.maximum(sq, 0.0)
+    score = np.sqrt(sq)
+    if gamma != 1.0:
+        score *= np.float32(gamma)
+    np.subtract(log_light[:, None, :], score, out=score)
+    score.reshape(g, n * n)[:, :: n + 1] = -np.inf
+    j = score.argmax(axis=2)
+    flat = (np.arange(g)[:, None] * n + np.arange(n)[None, :]) * n + j
+    return j, score.take(flat) > log_light, sq.take(flat)
+
+
+def _numpy_crowded(sq, d_near, fraction):
+    g, n, _ = sq.shape
+    near = np.maximum(sq, 0.0) < d_near * d_near
+    itself = near.reshape(g, n * n)[:, :: n + 1]
+    adjacent = near.astype(np.float32)
+    crowded = adjacent @ np.ones(n, dtype=np.float32) - itself > n * fraction
+    return crowded | ((crowded.astype(np.float32)[:, None, :] @ adjacent)[:, 0, :] > 0.0)
+
+
+@pytest.mark.parametrize("gamma", [1.0, 0.7])
+def test_attraction_kernel_is_the_numpy_formulation_bit_for_bit(gamma):
+    rng = np.random.default_rng(5)
+    g, n, w = 3, 40, 6
+    u = rng.uniform(-1, 1, size=(g, n, w))
+    u[1, 10:20] = u[1, 10]  # ties: equal distances and exact zeros (rounded below 0 too)
+    u[2, :] = u[2, 0]  # a whole search on one spot
+    sq = normalised_sq_distances(u, np.full(g, w), clip=False)
+    light = np.log(brightness(np.arange(n))).astype(np.float32)
+    log_light = np.ascontiguousarray(np.stack([rng.permutation(light) for _ in range(g)]))
+    log_light[0, 5:9] = log_light[0, 5]  # equal brightness: the first wins, as argmax
+    j = np.empty((g, n), dtype=np.int64)
+    attracted = np.empty((g, n), dtype=bool)
+    sq_j = np.empty((g, n), dtype=np.float32)
+    attraction(sq, log_light, np.float32(gamma), j, attracted, sq_j)
+    want_j, want_attracted, want_sq = _numpy_attraction(sq.copy(), log_light, gamma)
+    np.testing.assert_array_equal(j, want_j)
+    np.testing.assert_array_equal(attracted, want_attracted)
+    np.testing.assert_array_equal(sq_j, want_sq)
+    for d_near, fraction in [(1e-3, 0.2), (0.3, 0.05), (2.0, 0.2)]:
+        np.testing.assert_array_equal(
+            crowded_subgroups(sq, d_near, fraction), _numpy_crowded(sq, d_near, fraction)
+        )
