@@ -175,7 +175,7 @@ def evaluate_rows(
     disc_term(vx, vy, dur, t0, bulge, judged, uav, disc, k, group, rows, nearest, first)
     if sample_x.shape[0]:
         sample_positions(vx, vy, dur, t0, bulge, sample_x, sample_y, sample_pad)
-        escape_term(sample_x, sample_y, sample_pad, judged, disc, k, group, rows)
+        escape_term(sample_x, sample_y, sample_pad, judged, uav, disc, k, group, rows)
     if same_index:  # the paper's eq. 6 between planned UAVs; fixed tracks at equal time
         same_index_separation_term(vx, vy, uav, pairs, k, group, rows, nearest)
         pairs = pairs[:0]

@@ -34,6 +34,7 @@ from planner_service.planning.flight import (
     K_MAX_YAW,
     K_MIN_SEGMENT,
     K_MIN_SEPARATION,
+    K_RADIUS,
     K_SPEED,
     K_W_LENGTH,
     K_W_SEPARATION,
@@ -42,6 +43,8 @@ from planner_service.planning.flight import (
     ONE,
     TINY,
     TWO,
+    U_OX,
+    U_OY,
     U_USED,
     ZERO,
     atan2,
@@ -100,6 +103,7 @@ N_DISC_ROWS = 7
 # Fixed-track pieces ``lines`` (F, S_f, N_LINE): x(t) = c + w t for t0 <= t < t1.
 L_CX, L_CY, L_WX, L_WY, L_T0, L_T1 = range(6)
 N_LINE = 6
+FOUR = TWO * TWO
 
 
 @dataclass(frozen=True)
@@ -163,9 +167,25 @@ def disc_term(
     over each radius."""
     n_pieces, n_uavs, n = dur.shape
     w_threat, min_sep = k[K_W_THREAT], k[K_MIN_SEPARATION]
+    # What does not depend on the disc, once per piece and candidate: the piece's own motion,
+    # how much of it is flown before the UAV's judged time, its bulge.
+    step_x = np.empty((n_pieces, n), dtype=dur.dtype)
+    step_y = np.empty((n_pieces, n), dtype=dur.dtype)
+    flown = np.empty((n_pieces, n), dtype=dur.dtype)
+    pad = np.empty((n_pieces, n), dtype=dur.dtype)
     for v in range(n_uavs):
         g = group[v]
         used = int(uav[U_USED, v])
+        for i in range(n_pieces):
+            arc = i // 2 if i % 2 == 0 and i < n_pieces - 1 else -1
+            on_arc = ONE if arc >= 0 else ZERO
+            arc = max(arc, 0)
+            for c in range(n):
+                t, d_t = t0[i, v, c], dur[i, v, c]
+                step_x[i, c] = vx[i + 1, v, c] - vx[i, v, c]
+                step_y[i, c] = vy[i + 1, v, c] - vy[i, v, c]
+                flown[i, c] = min(max((judged[v, c] - t) / max(d_t, TINY), ZERO), ONE)
+                pad[i, c] = on_arc * bulge[arc, v, c]
         for j in range(disc.shape[1]):
             x0, y0 = disc[D_X, j, v], disc[D_Y, j, v]
             wx, wy = disc[D_VX, j, v], disc[D_VY, j, v]
@@ -174,20 +194,16 @@ def disc_term(
             if missile <= ZERO and keepout <= ZERO and threat <= ZERO:
                 continue  # padding
             for i in range(n_pieces):
-                arc = i // 2 if i % 2 == 0 and i < n_pieces - 1 else -1
-                on_arc = ONE if arc >= 0 else ZERO
-                arc = max(arc, 0)
                 for c in range(n):
                     t, d_t = t0[i, v, c], dur[i, v, c]
                     rx = vx[i, v, c] - (x0 + wx * t)
                     ry = vy[i, v, c] - (y0 + wy * t)
-                    sx = vx[i + 1, v, c] - vx[i, v, c] - wx * d_t
-                    sy = vy[i + 1, v, c] - vy[i, v, c] - wy * d_t
+                    sx = step_x[i, c] - wx * d_t
+                    sy = step_y[i, c] - wy * d_t
                     ss = max(sx * sx + sy * sy, TINY)
-                    flown = min(max((judged[v, c] - t) / max(d_t, TINY), ZERO), ONE)
-                    u = min(max(-(rx * sx + ry * sy) / ss, ZERO), flown)
+                    u = min(max(-(rx * sx + ry * sy) / ss, ZERO), flown[i, c])
                     ex, ey = rx + u * sx, ry + u * sy
-                    d = np.sqrt(ex * ex + ey * ey) - on_arc * bulge[arc, v, c]
+                    d = np.sqrt(ex * ex + ey * ey) - pad[i, c]
                     dist[c] = d if t < judged[v, c] else BIG
                 if missile > ZERO:
                     for c in range(n):
@@ -220,6 +236,7 @@ def escape_term(
     py: FloatArray,
     pad: FloatArray,
     judged: FloatArray,
+    uav: FloatArray,
     disc: FloatArray,
     k: FloatArray,
     group: np.ndarray,
@@ -233,15 +250,22 @@ def escape_term(
     before the next one sees the turn, and it cannot outrun an enemy as fast as itself once it
     is pointed at it: this keeps it from closing in where a turn would trap it."""
     steps, n_uavs, n = px.shape
-    speed = k[K_SPEED]
+    speed, radius = k[K_SPEED], k[K_RADIUS]
     for v in range(n_uavs):
         g = group[v]
+        ox, oy = uav[U_OX, v], uav[U_OY, v]
         for j in range(disc.shape[1]):
             missile = disc[D_MISSILE, j, v]
             if missile <= ZERO:
                 continue
             x0, y0 = disc[D_X, j, v], disc[D_Y, j, v]
             reach_speed = max(np.sqrt(disc[D_VX, j, v] ** 2 + disc[D_VY, j, v] ** 2), speed)
+            # Broad phase (exact): a sample at t is within V t of O plus its chord's bulge
+            # (at most 2R) and less its pad (as much): an enemy further from O than it can
+            # reach in ``steps`` seconds, plus that, adds nothing for any candidate.
+            gap = np.sqrt((ox - x0) ** 2 + (oy - y0) ** 2)
+            if gap > missile + (speed + reach_speed) * steps + FOUR * radius + ONE:
+                continue
             for step in range(steps):
                 t = ONE * (step + 1)
                 limit = missile + reach_speed * t

@@ -574,3 +574,40 @@ def _constraints():
 def test_flown_path_type_is_what_plans_carry():
     p = problem([[0.0, 0.0]], [[10.0, 0.0]])
     assert isinstance(flown_paths(np.zeros((1, 4)), *_packed(p))[0], FlownPath)
+
+
+def test_escape_broad_phase_drops_only_enemies_that_add_nothing(paper):
+    """``escape_term`` skips an enemy further from O than it and the UAV can close in the
+    escape window (plus the chords' bulges): the rows are those of the term without the skip
+    (a turn radius so large that the bound never holds), bit for bit."""
+    from dataclasses import replace as dc_replace
+
+    from bench.layouts import tiled_layout
+    from planner_service.planning import flight, terms
+    from planner_service.planning.rhc import RhcPlanner
+
+    scenario = paper
+    layout = tiled_layout(16, scenario)
+    params = dc_replace(scenario.planner, decompose=True, decompose_min_uavs=1)
+    planner = RhcPlanner(scenario.rules, params, scenario.speed_mps, layout.area_half_width_km, 0)
+    problem = planner._pose(layout.snapshot, planner.planned_uavs(layout.snapshot), frozenset())
+    model = model_of(problem)
+    n = 64
+    offsets = np.random.default_rng(3).uniform(-6.0, 6.0, (n, problem.n_uavs, problem.frame.m))
+    model.rows(offsets)  # flies the candidates into the scratch buffers
+    buffers, _ = model.scratch(n)
+    sample_x, sample_y, sample_pad, judged = buffers[13], buffers[14], buffers[15], buffers[9]
+    near = model.disc[terms.D_MISSILE] > 0.0
+    gap = np.hypot(model.disc[terms.D_X] - model.uav[flight.U_OX],
+                   model.disc[terms.D_Y] - model.uav[flight.U_OY])  # fmt: skip
+    assert (near & (gap > 14.0)).any() and (near & (gap < 10.0)).any()  # both kinds here
+    out = []
+    for radius in (model.k[flight.K_RADIUS], 1e6):
+        k = model.k.copy()
+        k[flight.K_RADIUS] = radius
+        rows = np.zeros((terms.N_ROWS, model.n_groups, n), dtype=model.dtype)
+        terms.escape_term(sample_x, sample_y, sample_pad, judged, model.uav, model.disc, k,
+                          model.group, rows)  # fmt: skip
+        out.append(rows[terms.R_ESCAPE])
+    assert out[1].any()
+    np.testing.assert_array_equal(out[0], out[1])
