@@ -258,20 +258,43 @@ class CostModel:
 
     def rows(self, offsets: FloatArray, pool: Executor | None = None) -> FloatArray:
         """``evaluate_rows`` for offsets (n, N, m) km: the rows (N_ROWS, G, n), scratch.
+        Offsets (n, G, S, m) are the N = G S UAVs in order, G groups of S (a view of the
+        optimiser's positions: copied once, into the kernel's layout).
 
         With a ``pool``, the population's two halves are evaluated at once, one on a pool
         thread (the kernel releases the GIL): the same rows, on two cores."""
+        halves = self._halves(offsets, pool)
+        if len(halves) == 1:
+            return halves[0]
+        return np.concatenate(halves, axis=2)
+
+    def ranked(
+        self, offsets: FloatArray, pool: Executor | None = None
+    ) -> tuple[FloatArray, FloatArray]:
+        """As ``rows``, only what the optimiser ranks by: cost (G, n), tiers (N_TIERS, G, n)."""
+        halves = self._halves(offsets, pool)
+        tiers = slice(R_TIER, R_TIER + N_TIERS)
+        if len(halves) == 1:
+            return halves[0][R_COST].copy(), halves[0][tiers].copy()
+        return (np.concatenate([h[R_COST] for h in halves], axis=1),
+                np.concatenate([h[tiers] for h in halves], axis=2))  # fmt: skip
+
+    def _halves(self, offsets: FloatArray, pool: Executor | None) -> list[FloatArray]:
         offsets = np.asarray(offsets)
         n = offsets.shape[0]
         if pool is None or n < 2 or n * self.p.n_uavs < MIN_SPLIT_WORK:
-            return self._rows(offsets, 0)
+            return [self._rows(offsets, 0)]
         half = n // 2
         first = pool.submit(self._rows, offsets[:half], 1)
         second = self._rows(offsets[half:], 0)
-        return np.concatenate([first.result(), second], axis=2)
+        return [first.result(), second]
 
     def _rows(self, offsets: FloatArray, slot: int) -> FloatArray:
-        y = np.ascontiguousarray(offsets.transpose(2, 1, 0), dtype=self.dtype)
+        if offsets.ndim == 4:  # (n, G, S, m) -> (m, G, S, n) -> (m, N, n)
+            y = np.ascontiguousarray(offsets.transpose(3, 1, 2, 0), dtype=self.dtype)
+            y = y.reshape(y.shape[0], -1, y.shape[-1])
+        else:
+            y = np.ascontiguousarray(offsets.transpose(2, 1, 0), dtype=self.dtype)
         buffers, rows = self.scratch(offsets.shape[0], slot)
         evaluate_rows(
             y, self.uav, self.stations, self.disc, self.pairs, self.fixed_pairs,
@@ -363,9 +386,8 @@ def evaluate_groups(
     problem: HorizonProblem, offsets: FloatArray, pool: Executor | None = None
 ) -> Evaluation:
     """As ``evaluate``, per subproblem: cost (G, n), violation (N_TIERS, G, n); ``pool``: on
-    two threads (``CostModel.rows``)."""
-    rows = model_of(problem).rows(offsets, pool)
-    return Evaluation(rows[R_COST].copy(), rows[R_TIER : R_TIER + N_TIERS].copy())
+    two threads (``CostModel.rows``). Offsets (n, N, m), or (n, G, S, m) (``CostModel.rows``)."""
+    return Evaluation(*model_of(problem).ranked(offsets, pool))
 
 
 def breakdown(problem: HorizonProblem, offsets: FloatArray) -> PlanBreakdown:

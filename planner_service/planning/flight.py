@@ -299,20 +299,26 @@ def sample_positions(
     on its pieces' chords, with ``pad`` the bulge of an arc it is on (0 on a straight piece)."""
     steps = px.shape[0]
     n_pieces, n_uavs, n = dur.shape
-    for step in range(steps):
-        t = ONE * (step + 1)
-        for v in range(n_uavs):
+    for v in range(n_uavs):
+        for step in range(steps):
             for c in range(n):
                 px[step, v, c], py[step, v, c] = vx[n_pieces, v, c], vy[n_pieces, v, c]
                 pad[step, v, c] = ZERO
-            for i in range(n_pieces):
-                earliest = BIG
-                for c in range(n):
-                    earliest = min(earliest, t0[i, v, c])
-                if earliest > t:
-                    break  # pieces start in order: none from here on holds time t
-                arc = i // 2 if i % 2 == 0 and i < n_pieces - 1 else 0
-                on_arc = ONE if i % 2 == 0 and i < n_pieces - 1 else ZERO
+        # Piece by piece, at the seconds some candidate flies it (pieces start in order, so a
+        # later piece that holds t replaces an earlier one, as for each t on its own).
+        for i in range(n_pieces):
+            earliest, latest = BIG, -BIG
+            for c in range(n):
+                earliest = min(earliest, t0[i, v, c])
+                latest = max(latest, t0[i, v, c] + dur[i, v, c])
+            if earliest > steps:
+                break  # none from here on holds any of the seconds
+            arc = i // 2 if i % 2 == 0 and i < n_pieces - 1 else 0
+            on_arc = ONE if i % 2 == 0 and i < n_pieces - 1 else ZERO
+            for step in range(steps):
+                t = ONE * (step + 1)
+                if earliest > t or latest <= t:
+                    continue  # no candidate flies piece i at t
                 for c in range(n):
                     start, d_t = t0[i, v, c], dur[i, v, c]
                     inside = start <= t and t < start + d_t

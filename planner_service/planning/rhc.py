@@ -512,7 +512,8 @@ class RhcPlanner:
         seeds = self._seeds(joint, [planned[v] for v in union], holding)
 
         def objective(x: FloatArray) -> tuple[FloatArray, FloatArray]:
-            offsets = x.transpose(1, 0, 2).reshape(x.shape[1], len(union), m)
+            # (G, n, S m) -> (n, G, S, m): a view, copied once into the kernel's layout
+            offsets = x.reshape(len(groups), x.shape[1], size, m).transpose(1, 0, 2, 3)
             ev = evaluate_groups(joint, offsets, self.pool)
             return ev.cost, ev.violation
 
