@@ -119,7 +119,12 @@ def deb_order(cost: FloatArray, violation: FloatArray) -> np.ndarray:
     smaller cost (Deb's rules). With a leading axis of searches (cost (G, n), violation
     (tiers, G, n)): each search's order, (G, n)."""
     tiers = violation if violation.ndim == cost.ndim + 1 else violation[None]
-    return np.lexsort((cost, *tiers[::-1]), axis=-1)
+    # A tier 0 for every candidate of every search orders nothing (each sort is stable), and
+    # a feasible swarm has only such tiers: sorting by the others alone gives the same order.
+    live = [t for t in tiers[::-1] if t.any()]
+    if not live:
+        return np.argsort(cost, axis=-1, kind="stable")
+    return np.lexsort((cost, *live), axis=-1)
 
 
 def normalised_sq_distances(

@@ -152,3 +152,15 @@ def test_attraction_kernel_is_the_numpy_formulation_bit_for_bit(gamma):
         np.testing.assert_array_equal(
             crowded_subgroups(sq, d_near, fraction), _numpy_crowded(sq, d_near, fraction)
         )
+
+
+def test_deb_order_without_the_idle_tiers_is_the_full_lexicographic_order():
+    rng = np.random.default_rng(2)
+    cost = rng.integers(0, 4, size=(3, 50)).astype(np.float32)  # ties: the index breaks them
+    for live in ([], [1], [0, 3]):
+        viol = np.zeros((5, 3, 50), dtype=np.float32)
+        for t in live:
+            viol[t] = rng.integers(0, 3, size=(3, 50)) * (rng.random((3, 50)) < 0.3)
+        want = np.lexsort((cost, *viol[::-1]), axis=-1)
+        np.testing.assert_array_equal(deb_order(cost, viol), want)
+        np.testing.assert_array_equal(deb_order(cost[0], viol[:, 0]), want[0])
