@@ -179,9 +179,12 @@ def build_problem(
                          escape_time_s(params, rate), math.radians(rate))  # fmt: skip
     aims: list[tuple[float, float]] = []
     for u in planned:
-        companions = _companions(u, planned, aims, speed_kmps)
+        hold = u.id in holding
+        # Only a holding point keeps clear of the companions: O(N) each, so only for those.
+        companions = _companions(u, planned, aims, speed_kmps) if _holds(
+            u, snapshot, rules, hold) else []  # fmt: skip
         aims.append(aim_for(u, snapshot, rules, params, speed_kmps, area_half_width_km,
-                            u.id in holding, companions, escape))  # fmt: skip
+                            hold, companions, escape))  # fmt: skip
     target = np.array(aims)
     frame = EqualStepFrame.build(origin, target, params.waypoints, rules.min_segment_km)
     others = [u for u in snapshot.own if u not in planned]
