@@ -34,6 +34,7 @@ from planner_service.planning.flight import (
     K_MAX_YAW,
     K_MIN_SEGMENT,
     K_MIN_SEPARATION,
+    K_RADIUS,
     K_SPEED,
     K_W_LENGTH,
     K_W_SEPARATION,
@@ -42,6 +43,8 @@ from planner_service.planning.flight import (
     ONE,
     TINY,
     TWO,
+    U_OX,
+    U_OY,
     U_USED,
     ZERO,
     atan2,
@@ -102,6 +105,7 @@ N_DISC_ROWS = 7
 # Fixed-track pieces ``lines`` (F, S_f, N_LINE): x(t) = c + w t for t0 <= t < t1.
 L_CX, L_CY, L_WX, L_WY, L_T0, L_T1 = range(6)
 N_LINE = 6
+FOUR = TWO * TWO
 
 
 @dataclass(frozen=True)
@@ -166,9 +170,23 @@ def disc_term(
     piece the excess over each radius."""
     n_pieces, n_uavs, n = dur.shape
     w_threat, min_sep = k[K_W_THREAT], k[K_MIN_SEPARATION]
+    # What does not depend on the disc, once per piece and candidate: the piece's own motion,
+    # how much of it is flown before the UAV's judged time, whether it is judged at all.
+    step_x = np.empty((n_pieces, n), dtype=dur.dtype)
+    step_y = np.empty((n_pieces, n), dtype=dur.dtype)
+    flown = np.empty((n_pieces, n), dtype=dur.dtype)
+    live = np.empty(n_pieces, dtype=np.bool_)
     for v in range(n_uavs):
         g = group[v]
         used = int(uav[U_USED, v])
+        for i in range(n_pieces):
+            # An arc's piece that no candidate flies (a narrow turn's chords) is skipped.
+            live[i] = not clearance_piece(i, n_pieces)[1] or flown_by_any(dur, i, v)
+            for c in range(n):
+                t, d_t = t0[i, v, c], dur[i, v, c]
+                step_x[i, c] = vx[i + 1, v, c] - vx[i, v, c]
+                step_y[i, c] = vy[i + 1, v, c] - vy[i, v, c]
+                flown[i, c] = min(max((judged[v, c] - t) / max(d_t, TINY), ZERO), ONE)
         for j in range(disc.shape[1]):
             x0, y0 = disc[D_X, j, v], disc[D_Y, j, v]
             wx, wy = disc[D_VX, j, v], disc[D_VY, j, v]
@@ -178,23 +196,22 @@ def disc_term(
                 continue  # padding
             first[:] = BIG  # the nearest over the leg's arc so far
             for i in range(n_pieces):
+                if not live[i]:
+                    continue
                 leg, on_arc = clearance_piece(i, n_pieces)
-                if on_arc and not flown_by_any(dur, i, v):
-                    continue  # an arc's piece that no candidate flies (a narrow turn's chords)
-                tangent = not on_arc
                 for c in range(n):
                     t, d_t = t0[i, v, c], dur[i, v, c]
                     rx = vx[i, v, c] - (x0 + wx * t)
                     ry = vy[i, v, c] - (y0 + wy * t)
-                    sx = vx[i + 1, v, c] - vx[i, v, c] - wx * d_t
-                    sy = vy[i + 1, v, c] - vy[i, v, c] - wy * d_t
+                    sx = step_x[i, c] - wx * d_t
+                    sy = step_y[i, c] - wy * d_t
                     ss = max(sx * sx + sy * sy, TINY)
-                    flown = min(max((judged[v, c] - t) / max(d_t, TINY), ZERO), ONE)
-                    u = min(max(-(rx * sx + ry * sy) / ss, ZERO), flown)
+                    u = min(max(-(rx * sx + ry * sy) / ss, ZERO), flown[i, c])
                     ex, ey = rx + u * sx, ry + u * sy
                     d = np.sqrt(ex * ex + ey * ey) - pad[i, v, c]
                     # An arc's piece flown for no time is a point the next piece starts from.
-                    dist[c] = d if t < judged[v, c] and (tangent or d_t > ZERO) else BIG
+                    judge = t < judged[v, c] and (not on_arc or d_t > ZERO)
+                    dist[c] = d if judge else BIG
                 if missile > ZERO:
                     for c in range(n):
                         rows[R_MISSILE, g, c] += max(missile - dist[c], ZERO)
@@ -227,6 +244,7 @@ def escape_term(
     py: FloatArray,
     pad: FloatArray,
     judged: FloatArray,
+    uav: FloatArray,
     disc: FloatArray,
     k: FloatArray,
     group: np.ndarray,
@@ -240,15 +258,22 @@ def escape_term(
     before the next one sees the turn, and it cannot outrun an enemy as fast as itself once it
     is pointed at it: this keeps it from closing in where a turn would trap it."""
     steps, n_uavs, n = px.shape
-    speed = k[K_SPEED]
+    speed, radius = k[K_SPEED], k[K_RADIUS]
     for v in range(n_uavs):
         g = group[v]
+        ox, oy = uav[U_OX, v], uav[U_OY, v]
         for j in range(disc.shape[1]):
             missile = disc[D_MISSILE, j, v]
             if missile <= ZERO:
                 continue
             x0, y0 = disc[D_X, j, v], disc[D_Y, j, v]
             reach_speed = max(np.sqrt(disc[D_VX, j, v] ** 2 + disc[D_VY, j, v] ** 2), speed)
+            # Broad phase (exact): a sample at t is within V t of O plus its chord's bulge
+            # (at most 2R) and less its pad (as much): an enemy further from O than it can
+            # reach in ``steps`` seconds, plus that, adds nothing for any candidate.
+            gap = np.sqrt((ox - x0) ** 2 + (oy - y0) ** 2)
+            if gap > missile + (speed + reach_speed) * steps + FOUR * radius + ONE:
+                continue
             for step in range(steps):
                 t = ONE * (step + 1)
                 limit = missile + reach_speed * t
