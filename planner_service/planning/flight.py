@@ -19,7 +19,11 @@ s = +1 when P lies left of h (a counter-clockwise turn) and -1 otherwise:
 Each arc is carried as its chord X -> A, flown in R sweep / V seconds, with a bulge
 b = R (1 - cos(sweep / 2)): every point of the arc, and the vehicle's position on it at every
 instant, is within b of the chord's (``tests/unit/test_cost.py``), so a clearance judged on the
-chord minus b holds for the arc.
+chord minus b holds for the arc. Through a reversal b is 0.87 km, and a clearance judged so is
+that much short of the flight; so for the clearances (discs, separation, the escape samples) the
+turn onto the plan, leg 0's arc from the heading the vehicle has now and the only one eq. 1 does
+not bound, is judged as four chords when it is wide, each with its own bulge (``turn_chords``:
+65 m through a reversal).
 
 The sim flies toward a waypoint only if it is outside its turn circle and not behind it within
 2R (``sim.world.OwnUav.steer`` skips such a waypoint); ``reach`` is by how much a waypoint
