@@ -12,6 +12,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal, get_args
 
+from swarm_common.zones import Airspace
+
 Algorithm = Literal["ifa", "fa"]
 Assignment = Literal["fixed", "auto"]
 ALGORITHMS: tuple[str, ...] = get_args(Algorithm)
@@ -139,6 +141,7 @@ class Scenario:
     enemies: tuple[EnemySpec, ...]
     planner: PlannerParams = field(default_factory=PlannerParams)
     source: str = ""
+    no_fly: Airspace = field(default_factory=Airspace)  # the file's ``no_fly:`` zones
 
     @property
     def assignment(self) -> str:

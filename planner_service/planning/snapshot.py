@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from swarm_common.zones import Airspace
+
 TRACK_FRESH, TRACK_COASTING, TRACK_LOST = "fresh", "coasting", "lost"
 
 
@@ -33,6 +35,9 @@ class OwnState:
     # circles, else of its path straight on.
     operator_mode: str | None = None
     loiter: Loiter | None = None
+    # The airspaces it is held to, each on its own (outside all of its exclusions and, if it
+    # has inclusions, inside one): the scenario's no-fly zones, the fence the vehicle holds.
+    airspaces: tuple[Airspace, ...] = ()
 
     @property
     def commanded(self) -> bool:
