@@ -91,9 +91,10 @@ class PlannerParams:
     max_lead_s: float = 120.0
     aim_margin_km: float = 1.0  # an intercept point is kept this far inside the area
     # Planned clearance beyond the threat and missile radii and beyond d_min, for what the
-    # flown-path model leaves out (docs/performance.md "Tracking error").
+    # flown-path model leaves out (docs/performance.md "Tracking error"); beyond d_min also
+    # room for a crossing pair to give way as the geometry shifts (docs/reliability.md).
     threat_margin_km: float = 0.1
-    separation_margin_km: float = 0.1
+    separation_margin_km: float = 0.3
     # For this many seconds of each plan the UAV must stay beyond an enemy's missile range of
     # wherever that enemy could be if it turned toward it now (planning/terms.escape_term).
     # None: the time the vehicle takes to turn half a circle (15 s at 12 deg/s), after which it

@@ -327,6 +327,7 @@ def scalars(p: HorizonProblem) -> FloatArray:
     k[flight.K_MIN_SEPARATION] = lim.min_separation_km
     k[flight.K_HALF_WIDTH] = lim.area_half_width_km
     k[flight.K_AFTER_STRIKE] = p.escape_s
+    k[flight.K_SEPARATION_MARGIN] = lim.separation_margin_km
     (k[flight.K_W_YAW], k[flight.K_W_LENGTH], k[flight.K_W_THREAT], k[flight.K_W_SEPARATION]) = (
         p.weights
     )

@@ -44,6 +44,9 @@ class Limits:
     min_separation_km: float  # eq. 6, d_min, plus the separation margin
     area_half_width_km: float  # eq. 3
     turn_radius_km: float = 0.0  # V / turn rate of the vehicles; 0: they turn on the spot
+    # The part of min_separation_km above the hard d_min: judged a tier lower (terms), so the
+    # margin never outranks an enemy's reach.
+    separation_margin_km: float = 0.0
 
 
 @dataclass(frozen=True)

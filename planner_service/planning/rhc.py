@@ -198,6 +198,7 @@ def build_problem(
             min_separation_km=rules.min_separation_km + params.separation_margin_km,
             area_half_width_km=area_half_width_km,
             turn_radius_km=turn_radius_km(speed_kmps, rate),
+            separation_margin_km=params.separation_margin_km,
         ),
         speed_kmps=speed_kmps,
         weights=params.weights,

@@ -35,6 +35,7 @@ from planner_service.planning.flight import (
     K_MIN_SEGMENT,
     K_MIN_SEPARATION,
     K_RADIUS,
+    K_SEPARATION_MARGIN,
     K_SPEED,
     K_W_LENGTH,
     K_W_SEPARATION,
@@ -74,6 +75,7 @@ ROW_NAMES = (
     "escape",
     "separation",
     "keepout",
+    "separation_band",
     "threat",
     "boundary",
     "yaw",
@@ -93,6 +95,7 @@ R_THREAT_COST, R_SEPARATION_COST = ROW["threat_cost"], ROW["separation_cost"]
 R_REACH, R_MISSILE, R_SEPARATION = ROW["reach"], ROW["missile"], ROW["separation"]
 R_ESCAPE = ROW["escape"]
 R_KEEPOUT, R_THREAT, R_BOUNDARY = ROW["keepout"], ROW["threat"], ROW["boundary"]
+R_SEPARATION_BAND = ROW["separation_band"]
 R_YAW, R_SEGMENT = ROW["yaw"], ROW["segment"]
 R_MIN_THREAT, R_MIN_SEPARATION = ROW["min_threat_km"], ROW["min_separation_km"]
 R_MAX_YAW, R_MIN_SEGMENT = ROW["max_yaw_rad"], ROW["min_segment_km"]
@@ -122,6 +125,7 @@ CONSTRAINTS = (
     Constraint("escape", TIER_ESCAPE, R_ESCAPE, "an enemy turning now could reach it"),
     Constraint("separation", TIER_SEPARATION, R_SEPARATION, "own UAVs closer than d_min"),
     Constraint("keepout", TIER_SEPARATION, R_KEEPOUT, "inside a loitering aircraft's circle"),
+    Constraint("separation_band", TIER_THREAT, R_SEPARATION_BAND, "within d_min's margin"),
     Constraint("threat", TIER_THREAT, R_THREAT, "inside a threat radius (eq. 5)"),
     Constraint("boundary", TIER_THREAT, R_BOUNDARY, "outside the mission area (eq. 3)"),
     Constraint("yaw", TIER_TURN, R_YAW, "turn above the yaw limit (eq. 1)"),
@@ -169,7 +173,7 @@ def disc_term(
     r_j / d on the paper's segments (each the arc and the tangent of one leg), and on every
     piece the excess over each radius."""
     n_pieces, n_uavs, n = dur.shape
-    w_threat, min_sep = k[K_W_THREAT], k[K_MIN_SEPARATION]
+    w_threat, min_sep, band = k[K_W_THREAT], k[K_MIN_SEPARATION], k[K_SEPARATION_MARGIN]
     # What does not depend on the disc, once per piece and candidate: the piece's own motion,
     # how much of it is flown before the UAV's judged time, whether it is judged at all.
     step_x = np.empty((n_pieces, n), dtype=dur.dtype)
@@ -217,7 +221,9 @@ def disc_term(
                         rows[R_MISSILE, g, c] += max(missile - dist[c], ZERO)
                 if keepout > ZERO:
                     for c in range(n):
-                        rows[R_KEEPOUT, g, c] += max(keepout - dist[c], ZERO)
+                        hard = max(keepout - band - dist[c], ZERO)
+                        rows[R_KEEPOUT, g, c] += hard
+                        rows[R_SEPARATION_BAND, g, c] += max(keepout - dist[c], ZERO) - hard
                         clear = dist[c] - keepout + min_sep
                         rows[R_MIN_SEPARATION, g, c] = min(rows[R_MIN_SEPARATION, g, c], clear)
                 if threat <= ZERO:
@@ -323,7 +329,7 @@ def separation_term(
     pieces' pads. Planned UAVs against each other and against the fixed tracks. The pieces are
     the clearance pieces (``flight.turn_chords``: a wide turn onto the plan as four chords)."""
     n_pieces, n_uavs, n = dur.shape
-    horizon, min_sep = k[K_HORIZON], k[K_MIN_SEPARATION]
+    horizon, min_sep, band = k[K_HORIZON], k[K_MIN_SEPARATION], k[K_SEPARATION_MARGIN]
     # When each piece starts at the earliest and ends at the latest over the population: two
     # pieces that no candidate flies at a common time within H need no window at all (most of
     # them: piece i of one path overlaps a few pieces of the other).
@@ -358,7 +364,7 @@ def separation_term(
                     d = np.sqrt(ex * ex + ey * ey) - pad[i, a, c] - pad[j, b, c]
                     d = d if hi >= lo else BIG  # never flown at the same time
                     nearest[c] = min(nearest[c], d)
-        _close_pair(nearest, min_sep, group[a], rows)
+        _close_pair(nearest, min_sep, band, group[a], rows)
     for p in range(fixed_pairs.shape[0]):
         a, f = fixed_pairs[p, 0], fixed_pairs[p, 1]
         nearest[:] = BIG
@@ -383,13 +389,19 @@ def separation_term(
                     d = np.sqrt(ex * ex + ey * ey) - pad[i, a, c]
                     d = d if hi >= lo else BIG
                     nearest[c] = min(nearest[c], d)
-        _close_pair(nearest, min_sep, group[a], rows)
+        _close_pair(nearest, min_sep, band, group[a], rows)
 
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
-def _close_pair(nearest: FloatArray, min_sep: float, g: int, rows: FloatArray) -> None:
+def _close_pair(
+    nearest: FloatArray, min_sep: float, band: float, g: int, rows: FloatArray
+) -> None:
+    """A pair's violation split at the hard d_min = min_sep - band: inside it in the separation
+    tier, the band above it a tier lower (with the threat radii and the area)."""
     for c in range(nearest.shape[0]):
-        rows[R_SEPARATION, g, c] += max(min_sep - nearest[c], ZERO)
+        hard = max(min_sep - band - nearest[c], ZERO)
+        rows[R_SEPARATION, g, c] += hard
+        rows[R_SEPARATION_BAND, g, c] += max(min_sep - nearest[c], ZERO) - hard
         rows[R_MIN_SEPARATION, g, c] = min(rows[R_MIN_SEPARATION, g, c], nearest[c])
 
 
@@ -410,7 +422,7 @@ def same_index_separation_term(
             for c in range(n):
                 dx, dy = vx[at, a, c] - vx[at, b, c], vy[at, a, c] - vy[at, b, c]
                 nearest[c] = min(nearest[c], np.sqrt(dx * dx + dy * dy))
-        _close_pair(nearest, k[K_MIN_SEPARATION], group[a], rows)
+        _close_pair(nearest, k[K_MIN_SEPARATION], k[K_SEPARATION_MARGIN], group[a], rows)
 
 
 # -- eq. 13: the spacing cost at equal indices ------------------------------------------------

@@ -3,6 +3,7 @@ against a plain-loop reference that derives the flight with trigonometry (the ke
 vector algebra), for random headings, moving threats, fixed tracks and unused waypoints."""
 
 import math
+from dataclasses import replace as dc_replace
 
 import numpy as np
 import pytest
@@ -374,7 +375,8 @@ def reference(p: HorizonProblem, offsets: np.ndarray) -> dict[str, float]:
     m = p.frame.m
     out = dict.fromkeys(
         ["yaw_cost", "length_cost", "threat_cost", "separation_cost", "reach", "missile",
-         "separation", "keepout", "threat", "boundary", "yaw", "segment"], 0.0,
+         "separation", "keepout", "separation_band", "threat", "boundary", "yaw", "segment"],
+        0.0,
     )  # fmt: skip
     out.update(min_threat_km=math.inf, min_separation_km=math.inf, max_yaw_rad=0.0,
                min_segment_km=math.inf, max_coordinate_km=0.0, max_sweep_rad=0.0)  # fmt: skip
@@ -464,9 +466,11 @@ def reference(p: HorizonProblem, offsets: np.ndarray) -> dict[str, float]:
                     tangent += 1
                 if leg <= m:
                     leg_d[leg] = min(leg_d[leg], dd)
-                for name in ("missile", "keepout", "threat"):  # a radius of 0: not in it
+                for name in ("missile", "threat"):  # a radius of 0: not in it
                     r = getattr(dl, f"{name}_km")[v, j]
                     out[name] += max(r - dd, 0.0) if r > 0 else 0.0
+                if dl.keepout_km[v, j] > 0:
+                    _split(out, "keepout", dl.keepout_km[v, j], dd, lim.separation_margin_km)
                 if dl.threat_km[v, j] > 0:
                     out["min_threat_km"] = min(out["min_threat_km"], dd)
                 if dl.keepout_km[v, j] > 0:
@@ -493,7 +497,7 @@ def reference(p: HorizonProblem, offsets: np.ndarray) -> dict[str, float]:
                 if hi < lo:
                     continue
                 near = min(near, _window(va, da, ta, i, vb, db, tb, j, lo, hi) - ba(i) - bb(j))
-        out["separation"] += max(lim.min_separation_km - near, 0.0)
+        _split(out, "separation", lim.min_separation_km, near, lim.separation_margin_km)
         out["min_separation_km"] = min(out["min_separation_km"], near)
     for f_index, track in enumerate(p.fixed):
         for a, f in zip(*p.fixed_pairs, strict=True):
@@ -509,7 +513,7 @@ def reference(p: HorizonProblem, offsets: np.ndarray) -> dict[str, float]:
                     if hi < lo:
                         continue
                     near = min(near, _window(va, da, ta, i, fv, fd, ft, j, lo, hi) - ba(i))
-            out["separation"] += max(lim.min_separation_km - near, 0.0)
+            _split(out, "separation", lim.min_separation_km, near, lim.separation_margin_km)
             out["min_separation_km"] = min(out["min_separation_km"], near)
     for a in range(p.n_uavs):
         for b in range(a + 1, p.n_uavs):
@@ -542,6 +546,14 @@ def _window(va, da, ta, i, vb, db, tb, j, lo, hi) -> float:
     return min(gap(lo), gap(hi), gap(0.5 * (lo_t + hi_t)))
 
 
+def _split(out: dict[str, float], name: str, limit: float, near: float, band: float) -> None:
+    """A clearance short of ``limit``: inside limit - band under ``name``, the band above it
+    under ``separation_band``."""
+    hard = max(limit - band - near, 0.0)
+    out[name] += hard
+    out["separation_band"] += max(limit - near, 0.0) - hard
+
+
 def _fixed_pieces(track: FixedTrack, speed: float, horizon: float):
     pts = [np.array([x, y]) for x, y in zip(track.x, track.y, strict=True)]
     verts, durs = [pts[0]], []
@@ -570,7 +582,7 @@ def test_every_term_equals_the_plain_loop_reference(precision, separation):
         threat_vel=[[0.1, 0.0], [0.0, -0.15], [-0.05, 0.05], [0.0, 0.0]],
         mask=~np.eye(4, dtype=bool), missile=[2.0, 2.0, 2.0, 0.0], keepout=[0, 0, 0, 1.5],
         radius=[3.0, 3.0, 3.0, 0.0], separation=separation, precision=precision,
-        threat_lookahead_s=1e6,
+        threat_lookahead_s=1e6, limits=dc_replace(LIMITS, separation_margin_km=0.3),
         fixed=(FixedTrack(np.linspace(-5, 5, 7), np.linspace(0, 3, 7)),
                FixedTrack(np.array([1.0]), np.array([-1.0]))),
     )  # fmt: skip
@@ -590,6 +602,8 @@ def test_every_term_equals_the_plain_loop_reference(precision, separation):
                 assert got >= 1e29, (c, name)
             else:
                 assert got == pytest.approx(value, **tol), (c, name, got, value)
+    for name in ("separation", "separation_band", "keepout", "threat", "missile"):
+        assert (rows[ROW[name]] > 0).any(), name  # every split is exercised
     ev = evaluate(p, offsets)
     for tier in range(4):
         members = [c.row for c in _constraints() if c.tier == tier]
@@ -611,8 +625,6 @@ def test_escape_broad_phase_drops_only_enemies_that_add_nothing(paper):
     """``escape_term`` skips an enemy further from O than it and the UAV can close in the
     escape window (plus the chords' bulges): the rows are those of the term without the skip
     (a turn radius so large that the bound never holds), bit for bit."""
-    from dataclasses import replace as dc_replace
-
     from bench.layouts import tiled_layout
     from planner_service.planning import flight, terms
     from planner_service.planning.rhc import RhcPlanner
