@@ -11,7 +11,10 @@ differs), alternating which goes first:
 - ``cycle``: ``RhcPlanner(seed).step`` of the paper scenario's t = 0 snapshot, one fresh planner
   per seed (``--seeds``), median wall ms; the first step of a process (imports, JIT caches) is
   not counted;
-- ``engagement``: the median plan time of an offline engagement (``run_engagement``), per seed.
+- ``engagement``: the median plan time of an offline engagement (``run_engagement``), per seed;
+- ``kernel``: one fused cost evaluation (``cost.evaluate``) of a population of 100 random plans
+  (offsets uniform within the bound, seeded) of the same t = 0 snapshot, median over 200 calls
+  per seed, in ms; the kernel alone, without the search around it.
 
 Prints one line per measurement to stderr and a table of medians over the rounds and the ratio
 head / base to stdout. A ratio under 1 means this tree is faster.
@@ -33,6 +36,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 SCENARIO = "config/scenario-paper.yaml"
 TIMEOUT_S = 1800.0
+KINDS = ("cycle", "kernel", "engagement")
 
 # Runs inside the measured tree, so it uses only what both old and new planners have.
 PROBE = r"""
@@ -43,7 +47,8 @@ try:
     tune_for_planning()
 except ImportError:
     pass  # older trees set their process state on import
-from planner_service.planning.rhc import RhcPlanner
+from planner_service.planning.rhc import RhcPlanner, build_problem
+from planner_service.planning import cost
 from planner_service.simulate import run_engagement, snapshot_of
 from sim.world import World
 from swarm_common.scenario import load_scenario
@@ -60,6 +65,23 @@ if kind == "cycle":
         t = time.perf_counter()
         p.step(snap)
         out.append((time.perf_counter() - t) * 1000.0)
+elif kind == "kernel":
+    import numpy as np
+    snap = snapshot_of(World(sc, 1))
+    problem = build_problem(snap, list(snap.own), sc.rules, sc.planner, sc.speed_mps / 1000.0,
+                            sc.area_half_width_km)
+    bound = sc.planner.offset_bound_km
+    for seed in seeds:
+        rng = np.random.default_rng(seed)
+        offsets = rng.uniform(-bound, bound, size=(100, problem.n_uavs, problem.frame.m))
+        cost.evaluate(problem, offsets)  # compiled and cached before timing
+        calls = []
+        for _ in range(200):
+            t = time.perf_counter()
+            cost.evaluate(problem, offsets)
+            calls.append((time.perf_counter() - t) * 1000.0)
+        calls.sort()
+        out.append(calls[len(calls) // 2])
 else:
     for seed in seeds:
         out.append(run_engagement(sc, seed=seed).plan_time_ms()["median"])
@@ -70,7 +92,7 @@ print(json.dumps(out))
 @dataclass(frozen=True)
 class Measurement:
     tree: str  # "base" or "head"
-    kind: str  # "cycle" or "engagement"
+    kind: str  # one of KINDS
     round: int
     values_ms: list[float]
 
@@ -112,6 +134,7 @@ def run(
                     order.reverse()
                 for kind, kind_seeds in (
                     ("cycle", list(range(1, seeds + 1))),
+                    ("kernel", list(range(1, min(seeds, 5) + 1))),
                     ("engagement", list(engagement_seeds)),
                 ):
                     for name, tree in order:
@@ -129,7 +152,7 @@ def run(
 
 def table(results: Sequence[Measurement]) -> dict[str, dict[str, float]]:
     out: dict[str, dict[str, float]] = {}
-    for kind in ("cycle", "engagement"):
+    for kind in KINDS:
         base = statistics.median(
             m.median_ms for m in results if m.kind == kind and m.tree == "base"
         )

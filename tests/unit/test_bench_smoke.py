@@ -164,3 +164,13 @@ def test_tiled_layout_is_one_to_one(paper: Scenario) -> None:
 def test_cli_rejects_unknown_flag() -> None:
     with pytest.raises(SystemExit):
         main(["--no-such-flag"])
+
+
+def test_ab_kernel_probe_times_the_cost_kernel_of_this_tree() -> None:
+    """``bench.ab``'s ``kernel`` measurement runs in a subprocess of the measured tree and
+    returns one positive median per seed (its figures are the ratios docs/performance.md
+    quotes for kernel changes)."""
+    from bench import ab
+
+    values = ab._measure(ab.ROOT, "kernel", [1, 2])
+    assert len(values) == 2 and all(0.0 < v < 1000.0 for v in values), values
