@@ -13,19 +13,24 @@ upload is in progress gets MISSION_ACK DENIED ("not accepting any mission comman
 communication partner", as ArduPilot does). The final ACK is never skipped: it is sent when the last
 item arrives, and sent again if the partner repeats the last item because the ACK was lost.
 
-Fence and rally (mission_type 1, 2) are not flown: downloads report zero items, uploads are
-answered MAV_MISSION_UNSUPPORTED.
+Fences (mission_type 1) are stored and served by the same state machine (one transfer at a time,
+whatever its type): upload, download, MISSION_CLEAR_ALL with mission_type FENCE or ALL, and
+MISSION_COUNT 0. A fence is always swapped in whole on completion, as both autopilots do (ArduPilot
+buffers it in ``_new_items``, PX4 in the inactive dataman slot), and never touches the stored
+mission. What each profile accepts and answers: sim/profiles.py. Rally points (mission_type 2) are
+not modelled: downloads report zero items, uploads are answered MAV_MISSION_UNSUPPORTED.
 """
 
 from __future__ import annotations
 
 import logging
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Protocol
 
 from sim.mission_items import MissionItem
 from sim.profiles import CurrentAfterUpload, OutOfSequence, Profile
+from swarm_common import fence as fences
 from swarm_common.mavlink import (
     MAV_COMP_ID_ALL,
     MAV_MISSION_TYPE_ALL,
@@ -34,6 +39,10 @@ from swarm_common.mavlink import (
     mavlink2,
     mission_result_name,
 )
+from swarm_common.scenario import GeoOrigin
+
+MAV_MISSION_TYPE_FENCE = int(mavlink2.MAV_MISSION_TYPE_FENCE)
+STORED_TYPES = frozenset({MAV_MISSION_TYPE_MISSION, MAV_MISSION_TYPE_FENCE})
 
 log = logging.getLogger(__name__)
 
@@ -67,6 +76,11 @@ class Upload:
     last_heard: float = 0.0  # wall-clock seconds
     last_request: float = 0.0
     retries: int = 0
+    mission_type: int = MAV_MISSION_TYPE_MISSION
+
+    @property
+    def fence(self) -> bool:
+        return self.mission_type == MAV_MISSION_TYPE_FENCE
 
 
 @dataclass(frozen=True)
@@ -75,6 +89,7 @@ class FinishedUpload:
     count: int
     result: int
     at: float
+    mission_type: int = MAV_MISSION_TYPE_MISSION
 
 
 @dataclass(frozen=True)
@@ -115,6 +130,7 @@ class MissionServer:
         send: Send,
         clock: Callable[[], float],
         on_result: Callable[[MissionResult], None],
+        origin: GeoOrigin | None = None,
     ) -> None:
         self.profile = profile
         self.sysid = sysid
@@ -125,6 +141,9 @@ class MissionServer:
         self._clock = clock
         self._on_result = on_result
         self.items: list[MissionItem] = []  # the stored mission, as a download returns it
+        self.fence: list[MissionItem] = []  # the stored fence (seq 0.., no home)
+        self.fence_changes = 0  # accepted fence uploads and clears (the sim's change counter)
+        self._origin = origin  # to read a fence whole before it is taken; None: no such check
         self._upload: Upload | None = None
         self._finished: FinishedUpload | None = None
 
@@ -187,11 +206,16 @@ class MissionServer:
     def _on_count(self, msg: Message, partner: Partner) -> None:
         mission_type = int(msg.mission_type)
         count = int(msg.count)
-        if mission_type != MAV_MISSION_TYPE_MISSION:
+        if mission_type not in STORED_TYPES:
             self._ack(partner, mavlink2.MAV_MISSION_UNSUPPORTED, mission_type)
             return
         up = self._upload
         if up is not None:
+            if up.partner.same_ids(partner) and up.mission_type != mission_type:
+                # One transfer at a time: the partner's other transfer is still running (PX4's
+                # "busy"); it goes on and times out or completes.
+                self._ack(partner, mavlink2.MAV_MISSION_ERROR, mission_type)
+                return
             if not up.partner.same_ids(partner):
                 log.info(
                     "sysid %d: MISSION_COUNT from %d/%d while uploading from %d/%d: DENIED",
@@ -201,44 +225,52 @@ class MissionServer:
                     up.partner.sysid,
                     up.partner.compid,
                 )
-                self._ack(partner, mavlink2.MAV_MISSION_DENIED)
+                self._ack(partner, mavlink2.MAV_MISSION_DENIED, mission_type)
                 return
             if self.profile.name == "px4" and up.next_seq > 0:
                 # PX4: a repeated count mid-transfer is "busy"; the transfer carries on.
-                self._ack(partner, mavlink2.MAV_MISSION_ERROR)
+                self._ack(partner, mavlink2.MAV_MISSION_ERROR, mission_type)
                 return
             if self.profile.name == "px4" and count == up.count:
                 self._request(up, self._clock())  # the count was repeated: our request was lost
                 return
-        if count > MAX_ITEMS:
-            self._ack(partner, mavlink2.MAV_MISSION_NO_SPACE)
-            self._report(False, mavlink2.MAV_MISSION_NO_SPACE, count, partner)
+        fence = mission_type == MAV_MISSION_TYPE_FENCE
+        limit = self.profile.fence_max_items if fence else MAX_ITEMS
+        if count > limit:
+            self._ack(partner, mavlink2.MAV_MISSION_NO_SPACE, mission_type)
+            if mission_type == MAV_MISSION_TYPE_MISSION:
+                self._report(False, mavlink2.MAV_MISSION_NO_SPACE, count, partner)
             return
         self._upload = None
         self._finished = None
         if count == 0:  # "count=0 has the same effect as clearing the mission"
-            self._clear()
-            self._finish(Upload(partner, 0), mavlink2.MAV_MISSION_ACCEPTED)
+            if fence:
+                self._clear_fence()
+            else:
+                self._clear()
+            cleared = Upload(partner, 0, mission_type=mission_type)
+            self._finish(cleared, mavlink2.MAV_MISSION_ACCEPTED)
             return
         now = self._clock()
-        up = Upload(partner, count, last_heard=now)
+        up = Upload(partner, count, last_heard=now, mission_type=mission_type)
         self._upload = up
-        if not self.profile.atomic:
+        if not self.profile.atomic and not up.fence:
             # ArduPilot truncates the stored mission as soon as the count arrives.
             self.items = self.items[:count]
             self._fly_in_place()
         self._request(up, now)
 
     def _on_item(self, msg: Message, partner: Partner) -> None:
-        if int(getattr(msg, "mission_type", 0)) != MAV_MISSION_TYPE_MISSION:
+        mission_type = int(getattr(msg, "mission_type", 0))
+        if mission_type not in STORED_TYPES:
             return
         seq = int(msg.seq)
         up = self._upload
         if up is None:
-            self._maybe_reack(seq, partner)
+            self._maybe_reack(seq, partner, mission_type)
             return
-        if not up.partner.same_ids(partner):
-            return  # not our transfer partner; it was DENIED at its MISSION_COUNT
+        if not up.partner.same_ids(partner) or up.mission_type != mission_type:
+            return  # not our transfer partner (DENIED at its MISSION_COUNT), or not this transfer
         now = self._clock()
         if seq != up.next_seq:
             self._out_of_sequence(up, seq, now)
@@ -246,18 +278,37 @@ class MissionServer:
         up.last_heard = now
         up.retries = 0
         item = MissionItem.from_message(msg)
-        is_home = self.profile.home_at_seq0 and seq == 0
-        result = mavlink2.MAV_MISSION_ACCEPTED if is_home else item.check()
+        if up.fence:
+            result = self._fence_item_check(item)
+        else:
+            is_home = self.profile.home_at_seq0 and seq == 0
+            result = mavlink2.MAV_MISSION_ACCEPTED if is_home else item.check()
         if result != mavlink2.MAV_MISSION_ACCEPTED:
             log.info("sysid %d: item %d rejected: %s", self.sysid, seq, mission_result_name(result))
             self._finish(up, result)  # atomic profiles keep the old mission untouched
             return
         self._store(up, item)
         if up.next_seq == up.count:
-            self._commit(up)
-            self._finish(up, mavlink2.MAV_MISSION_ACCEPTED)
+            result = self._commit(up)
+            self._finish(up, result)
         else:
             self._request(up, now)
+
+    def _fence_item_check(self, item: MissionItem) -> int:
+        """MAV_MISSION_RESULT for one fence item, as the profile's autopilot checks it."""
+        prof = self.profile
+        if item.frame not in prof.fence_frames:
+            return int(mavlink2.MAV_MISSION_UNSUPPORTED_FRAME)
+        if item.command not in fences.FENCE_COMMANDS:
+            return int(mavlink2.MAV_MISSION_UNSUPPORTED)
+        if prof.fence_param1_result is not None:
+            polygon = item.command in (fences.POLYGON_INCLUSION, fences.POLYGON_EXCLUSION)
+            circle = item.command in (fences.CIRCLE_INCLUSION, fences.CIRCLE_EXCLUSION)
+            # PX4 checks only the vertex count here ("Fence: too few vertices").
+            bad_radius = circle and not item.param1 > 0 and prof.name != "px4"
+            if (polygon and item.param1 < 3) or bad_radius:
+                return prof.fence_param1_result
+        return int(mavlink2.MAV_MISSION_ACCEPTED)
 
     def _out_of_sequence(self, up: Upload, seq: int, now: float) -> None:
         rule = self.profile.out_of_sequence
@@ -277,20 +328,43 @@ class MissionServer:
     def _store(self, up: Upload, item: MissionItem) -> None:
         up.received.append(item)
         up.next_seq += 1
-        if not self.profile.atomic:
+        if not self.profile.atomic and not up.fence:
             if item.seq < len(self.items):
                 self.items[item.seq] = item
             else:
                 self.items.append(item)
             self._fly_in_place()
 
-    def _commit(self, up: Upload) -> None:
+    def _commit(self, up: Upload) -> int:
+        """Take the completed upload; the MAV_MISSION_RESULT of the final ACK."""
+        if up.fence:
+            return self._commit_fence(up)
         if self.profile.atomic:
             old_seq = self.current_seq()
             self.items = list(up.received)
             self._fly(self._current_after_upload(old_seq), keep_active_leg=False)
         else:
             self._fly_in_place()
+        return int(mavlink2.MAV_MISSION_ACCEPTED)
+
+    def _commit_fence(self, up: Upload) -> int:
+        """Validate the whole fence (ArduPilot's validate_fence), then swap it in."""
+        if self._origin is not None:
+            try:
+                fences.parse_fence(up.received, self._origin)
+            except fences.FenceError as exc:
+                log.info("sysid %d: fence refused: %s", self.sysid, exc)
+                self._statustext("Fence validation failed")
+                return int(mavlink2.MAV_MISSION_ERROR)
+        keep_p2 = self.profile.fence_keeps_param2
+        self.fence = [it if keep_p2 else replace(it, param2=0.0) for it in up.received]
+        self.fence_changes += 1
+        log.info("sysid %d: fence of %d items stored", self.sysid, len(self.fence))
+        return int(mavlink2.MAV_MISSION_ACCEPTED)
+
+    def _clear_fence(self) -> None:
+        self.fence = []
+        self.fence_changes += 1
 
     def _current_after_upload(self, old_seq: int) -> int:
         flagged = [it.seq for it in self.items if it.current == 1]
@@ -318,20 +392,22 @@ class MissionServer:
     def _finish(self, up: Upload, result: int) -> None:
         self._upload = None
         now = self._clock()
-        self._finished = FinishedUpload(up.partner, up.count, result, now)
-        self._ack(up.partner, result)
-        self._report(result == mavlink2.MAV_MISSION_ACCEPTED, result, up.count, up.partner)
+        self._finished = FinishedUpload(up.partner, up.count, result, now, up.mission_type)
+        self._ack(up.partner, result, up.mission_type)
+        if not up.fence:  # the truth log's mission results are missions
+            self._report(result == mavlink2.MAV_MISSION_ACCEPTED, result, up.count, up.partner)
 
-    def _maybe_reack(self, seq: int, partner: Partner) -> None:
+    def _maybe_reack(self, seq: int, partner: Partner, mission_type: int) -> None:
         """The partner repeats the last item: our final ACK was lost, so send it again."""
         f = self._finished
         if (
             f is not None
             and f.partner.same_ids(partner)
+            and f.mission_type == mission_type
             and seq == f.count - 1
             and self._clock() - f.at <= REACK_WINDOW_S
         ):
-            self._ack(partner, f.result)
+            self._ack(partner, f.result, mission_type)
 
     def _report(self, accepted: bool, result: int, count: int, partner: Partner) -> None:
         held = tuple(self.items[self.first_seq :]) if accepted else ()
@@ -346,11 +422,11 @@ class MissionServer:
         p = up.partner
         if self.profile.request_int:
             msg = mavlink2.MAVLink_mission_request_int_message(
-                p.sysid, p.compid, up.next_seq, MAV_MISSION_TYPE_MISSION
+                p.sysid, p.compid, up.next_seq, up.mission_type
             )
         else:
             msg = mavlink2.MAVLink_mission_request_message(
-                p.sysid, p.compid, up.next_seq, MAV_MISSION_TYPE_MISSION
+                p.sysid, p.compid, up.next_seq, up.mission_type
             )
         self._send(msg, p)
 
@@ -373,10 +449,11 @@ class MissionServer:
                 up.count,
             )
             self._upload = None
-            self._statustext("Mission upload timeout")
+            self._statustext("Fence upload timeout" if up.fence else "Mission upload timeout")
             if prof.ack_on_timeout:
-                self._ack(up.partner, mavlink2.MAV_MISSION_OPERATION_CANCELLED)
-            self._report(False, mavlink2.MAV_MISSION_OPERATION_CANCELLED, up.count, up.partner)
+                self._ack(up.partner, mavlink2.MAV_MISSION_OPERATION_CANCELLED, up.mission_type)
+            if not up.fence:
+                self._report(False, mavlink2.MAV_MISSION_OPERATION_CANCELLED, up.count, up.partner)
             return
         if now - up.last_request >= prof.retry_s:
             up.retries += 1
@@ -392,7 +469,7 @@ class MissionServer:
         if self._busy_for(partner):
             self._ack(partner, mavlink2.MAV_MISSION_DENIED, mission_type)
             return
-        count = len(self.download_items()) if mission_type == MAV_MISSION_TYPE_MISSION else 0
+        count = len(self._served(mission_type))
         self._send(
             mavlink2.MAVLink_mission_count_message(
                 partner.sysid, partner.compid, count, mission_type
@@ -405,17 +482,29 @@ class MissionServer:
         if self._busy_for(partner):
             self._ack(partner, mavlink2.MAV_MISSION_DENIED, mission_type)
             return
-        items = self.download_items() if mission_type == MAV_MISSION_TYPE_MISSION else []
+        items = self._served(mission_type)
         seq = int(msg.seq)
         if not 0 <= seq < len(items):
             self._ack(partner, mavlink2.MAV_MISSION_INVALID_SEQUENCE, mission_type)
             return
-        current_seq = self.current_seq()
+        current_seq = self.current_seq() if mission_type == MAV_MISSION_TYPE_MISSION else -1
         item = items[seq].with_seq(seq, 1 if seq == current_seq else 0)
         if msg.get_type() == "MISSION_REQUEST_INT":
             self._send(item.to_item_int(partner.sysid, partner.compid), partner)
         else:
             self._send(item.to_item_float(partner.sysid, partner.compid), partner)
+
+    def _served(self, mission_type: int) -> list[MissionItem]:
+        """What a download of ``mission_type`` returns."""
+        if mission_type == MAV_MISSION_TYPE_MISSION:
+            return self.download_items()
+        if mission_type == MAV_MISSION_TYPE_FENCE:
+            frame = self.profile.fence_download_frame
+            if frame is None:
+                return list(self.fence)
+            z = 0.0 if self.profile.name == "ardupilot" else None  # ArduPilot serves z 0
+            return [replace(it, frame=frame, z=it.z if z is None else z) for it in self.fence]
+        return []
 
     def _on_ack(self, msg: Message, partner: Partner) -> None:
         """The partner ends a download (ACCEPTED) or cancels our upload request loop."""
@@ -427,7 +516,8 @@ class MissionServer:
                 mission_result_name(int(msg.type)),
             )
             self._upload = None
-            self._report(False, int(msg.type), up.count, partner)
+            if not up.fence:
+                self._report(False, int(msg.type), up.count, partner)
 
     def _on_clear_all(self, msg: Message, partner: Partner) -> None:
         mission_type = int(msg.mission_type)
@@ -436,6 +526,8 @@ class MissionServer:
             return
         if mission_type in (MAV_MISSION_TYPE_MISSION, MAV_MISSION_TYPE_ALL):
             self._clear()
+        if mission_type in (MAV_MISSION_TYPE_FENCE, MAV_MISSION_TYPE_ALL):
+            self._clear_fence()  # ALL: PX4 clears mission, fence and rally points
         self._ack(partner, mavlink2.MAV_MISSION_ACCEPTED, mission_type)
 
     def _clear(self) -> None:

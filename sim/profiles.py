@@ -14,6 +14,27 @@ Sources (see shared notes/mavlink-facts.md §1-2):
   place; the vehicle keeps flying its in-RAM current command after an upload; re-request every 1 s,
   MISSION_ACK OPERATION_CANCELLED after 8 s without an item.
 
+Fences (``MAV_MISSION_TYPE_FENCE``, the same state machine, one transfer at a time; never touching
+the stored mission), see sim/mission_server.py:
+- ``ardupilot``: libraries/GCS_MAVLink/MissionItemProtocol_Fence.cpp. Items are buffered
+  (``_new_items``) and written on completion by AC_PolyFence_loader::write_fence, whose
+  validate_fence (vertex count >= 3 and the same through a run, positive radius, one return
+  point, valid lat/lon) failing answers MAV_MISSION_ERROR with STATUSTEXT "Fence validation
+  failed" and keeps the old fence. Per item: a frame other than GLOBAL(_INT), GLOBAL_RELATIVE_ALT
+  (_INT), GLOBAL_TERRAIN_ALT(_INT) is MAV_MISSION_UNSUPPORTED_FRAME, a non-fence command
+  MAV_MISSION_UNSUPPORTED. At most 84 items ("84 items on PixHawk", max_items()). Served back in
+  frame GLOBAL (0: the reply is zero-initialised) with z 0 and param2 dropped.
+- ``px4``: src/modules/mavlink/mavlink_mission.cpp. Written to the inactive dataman slot and
+  swapped in on completion (update_geofence_count), its CRC32 as MISSION_ACK.opaque_id and as
+  MISSION_CURRENT.fence_id (extension fields our pymavlink 2.4.50 common.xml does not carry, so
+  the sim cannot send them). Per item: a frame other than GLOBAL(_RELATIVE_ALT)(_INT) is
+  MAV_MISSION_UNSUPPORTED_FRAME, an unknown command MAV_MISSION_UNSUPPORTED, a polygon vertex
+  count < 3 MAV_MISSION_ERROR (its "feasibility check"). At most 64 items (DM_KEY_FENCE_POINTS_MAX).
+  Served back in frame GLOBAL_INT, param2 dropped. PX4 leaves the rest of the checking to its
+  geofence module, which skips polygons it cannot use; this sim refuses such a fence at the end
+  (MAV_MISSION_ERROR) instead, so that a vehicle's fence is always one its referee can read.
+- ``spec``: a bad param1 (vertex count, radius) is MAV_MISSION_INVALID_PARAM1 on its item.
+
 Protocol timeouts are wall-clock seconds, not sim seconds: they belong to the link and to the
 partner, which run in wall time whatever ``--speed`` says.
 
@@ -72,6 +93,12 @@ class Profile:
     max_retries: int | None  # cancel after this many re-requests of one item (None: no limit)
     timeout_s: float  # give up when nothing arrived from the partner for this long
     ack_on_timeout: bool  # MISSION_ACK OPERATION_CANCELLED when giving up
+    # Fences (module docstring): what each autopilot accepts and how it answers.
+    fence_max_items: int = 255
+    fence_frames: frozenset[int] = field(default=frozenset({0, 3, 5, 6}), hash=False)
+    fence_param1_result: int | None = None  # per-item result for a bad param1; None: at the end
+    fence_download_frame: int | None = None  # the frame served back; None: as uploaded
+    fence_keeps_param2: bool = True  # False: the inclusion group is not stored
 
 
 _STRAIGHT = Steering.STRAIGHT
@@ -107,6 +134,7 @@ PROFILES: dict[str, Profile] = {
         max_retries=5,
         timeout_s=1.5,
         ack_on_timeout=True,
+        fence_param1_result=mavlink2.MAV_MISSION_INVALID_PARAM1,
     ),
     "px4": Profile(
         name="px4",
@@ -124,6 +152,10 @@ PROFILES: dict[str, Profile] = {
         max_retries=None,
         timeout_s=5.0,
         ack_on_timeout=False,
+        fence_max_items=64,
+        fence_param1_result=mavlink2.MAV_MISSION_ERROR,
+        fence_download_frame=mavlink2.MAV_FRAME_GLOBAL_INT,
+        fence_keeps_param2=False,
     ),
     "ardupilot": Profile(
         name="ardupilot",
@@ -141,5 +173,9 @@ PROFILES: dict[str, Profile] = {
         max_retries=None,
         timeout_s=8.0,
         ack_on_timeout=True,
+        fence_max_items=84,
+        fence_frames=frozenset({0, 3, 5, 6, 10, 11}),  # + GLOBAL_TERRAIN_ALT(_INT)
+        fence_download_frame=mavlink2.MAV_FRAME_GLOBAL,
+        fence_keeps_param2=False,
     ),
 }

@@ -30,7 +30,7 @@ from sim.mission_items import RELATIVE_ALT_FRAMES, MissionItem
 from sim.mission_server import MissionResult, MissionServer, Partner
 from sim.profiles import Profile
 from sim.world import ACCEPTANCE_RADIUS_KM, OwnUav, Steering
-from swarm_common import flight_modes, geo
+from swarm_common import fence, flight_modes, geo
 from swarm_common.mavlink import (
     MAV_COMP_ID_ALL,
     MAV_COMP_ID_AUTOPILOT1,
@@ -43,6 +43,7 @@ from swarm_common.mavlink import (
 )
 from swarm_common.scenario import OwnSpec, Scenario
 from swarm_common.signing import Signing
+from swarm_common.zones import Airspace
 
 log = logging.getLogger(__name__)
 
@@ -140,11 +141,25 @@ class Vehicle:
             self._send,
             wall_clock,
             lambda r: on_mission_result(uav.id, r),
+            origin=self._origin,
         )
 
     @property
     def alive(self) -> bool:
         return self.uav.alive
+
+    # --- the geofence it holds ---------------------------------------------------------------
+
+    def fence_airspace(self) -> Airspace:
+        """The stored fence's zones in the local frame (km); empty without a fence. The server
+        only stores fences that read whole (MissionServer._commit_fence)."""
+        return fence.parse_fence(self.missions.fence, self._origin).airspace
+
+    def fence_airspaces(self) -> tuple[Airspace, ...]:
+        """What the fence holds this vehicle to, under its autopilot's inclusion rule
+        (swarm_common.fence.held_to): what a referee judges its flown track against."""
+        rule = fence.inclusion_rule_for(self._profile.autopilot)
+        return fence.held_to(self.fence_airspace(), rule)
 
     # --- MissionTarget ------------------------------------------------------------------------
 

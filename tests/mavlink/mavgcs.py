@@ -109,9 +109,11 @@ class Gcs(asyncio.DatagramProtocol):
         timeout: float = 1.5,
         retries: int = 5,
         ignore_invalid_sequence: bool = True,
+        mission_type: int = 0,
     ) -> int:
         """Upload; returns the final MAV_MISSION_RESULT. Raises MissionError on a timeout."""
-        self.send(mavlink2.MAVLink_mission_count_message(target, 1, len(items), 0))
+        count = mavlink2.MAVLink_mission_count_message(target, 1, len(items), mission_type)
+        self.send(count)
         got_request = False
         tries = 0
         while True:
@@ -127,7 +129,7 @@ class Gcs(asyncio.DatagramProtocol):
                 if tries > retries:
                     raise MissionError(None, "upload timed out") from None
                 if not got_request:
-                    self.send(mavlink2.MAVLink_mission_count_message(target, 1, len(items), 0))
+                    self.send(count)
                 continue
             tries = 0
             if m.get_type() == "MISSION_ACK":
@@ -137,9 +139,13 @@ class Gcs(asyncio.DatagramProtocol):
             got_request = True
             self.send(items[m.seq])
 
-    async def download(self, target: int, timeout: float = 1.0, retries: int = 5) -> list[Message]:
+    async def download(
+        self, target: int, timeout: float = 1.0, retries: int = 5, mission_type: int = 0
+    ) -> list[Message]:
         count_msg = await self._ask(
-            lambda: self.send(mavlink2.MAVLink_mission_request_list_message(target, 1, 0)),
+            lambda: self.send(
+                mavlink2.MAVLink_mission_request_list_message(target, 1, mission_type)
+            ),
             "MISSION_COUNT",
             lambda m: True,
             target,
@@ -150,7 +156,7 @@ class Gcs(asyncio.DatagramProtocol):
         for seq in range(count_msg.count):
             item = await self._ask(
                 lambda s=seq: self.send(
-                    mavlink2.MAVLink_mission_request_int_message(target, 1, s, 0)
+                    mavlink2.MAVLink_mission_request_int_message(target, 1, s, mission_type)
                 ),
                 "MISSION_ITEM_INT",
                 lambda m, s=seq: m.seq == s,
@@ -159,7 +165,7 @@ class Gcs(asyncio.DatagramProtocol):
                 retries,
             )
             items.append(item)
-        self.send(mavlink2.MAVLink_mission_ack_message(target, 1, 0, 0))
+        self.send(mavlink2.MAVLink_mission_ack_message(target, 1, 0, mission_type))
         return items
 
     async def _ask(
@@ -179,8 +185,8 @@ class Gcs(asyncio.DatagramProtocol):
                 continue
         raise MissionError(None, f"no {kind} after {retries} retries")
 
-    async def clear(self, target: int) -> int:
-        self.send(mavlink2.MAVLink_mission_clear_all_message(target, 1, 0))
+    async def clear(self, target: int, mission_type: int = 0) -> int:
+        self.send(mavlink2.MAVLink_mission_clear_all_message(target, 1, mission_type))
         m = await self.expect("MISSION_ACK", self._mine, src=target)
         return int(m.type)
 

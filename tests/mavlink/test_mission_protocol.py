@@ -250,12 +250,13 @@ async def test_ardupilot_keeps_flying_its_current_command(paper: Scenario) -> No
         assert uav.mission[2] != old_leg
 
 
-async def test_fence_and_rally_are_not_flown(paper: Scenario) -> None:
+async def test_rally_is_not_modelled(paper: Scenario) -> None:
+    """Rally points are not stored (fences are: tests/mavlink/test_fence_protocol.py)."""
     async with running_sim(paper) as (_, gcs):
-        gcs.send(mavlink2.MAVLink_mission_count_message(UAV, 1, 3, mavlink2.MAV_MISSION_TYPE_FENCE))
+        gcs.send(mavlink2.MAVLink_mission_count_message(UAV, 1, 3, mavlink2.MAV_MISSION_TYPE_RALLY))
         ack = await gcs.expect("MISSION_ACK", src=UAV)
         assert ack.type == mavlink2.MAV_MISSION_UNSUPPORTED
-        assert ack.mission_type == mavlink2.MAV_MISSION_TYPE_FENCE
+        assert ack.mission_type == mavlink2.MAV_MISSION_TYPE_RALLY
         gcs.send(mavlink2.MAVLink_mission_request_list_message(UAV, 1, 2))
         count = await gcs.expect("MISSION_COUNT", src=UAV)
         assert count.count == 0 and count.mission_type == 2
