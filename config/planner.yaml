@@ -57,6 +57,12 @@ tracks:
                           # is never heard again)
   max_speed_mps: 1000.0   # position reports faster than this are wild values and are rejected
 
+fence:                    # each vehicle's geofence, read with the mission protocol (README "Geofence")
+  refresh_s: 30.0         # re-read this often: no change signal the daemon can decode exists
+  retry_min_s: 1.0        # a failed read is retried after this, doubling ...
+  retry_max_s: 30.0       # ... up to this; the last good fence is kept meanwhile
+  max_distance_km: 200.0  # a fence point further from the origin refuses that fence
+
 control_socket: /run/planner-service/control.sock  # AF_UNIX, mode 0600, for `planner-service status`
 log_level: INFO           # DEBUG | INFO | WARNING | ERROR
 time_scale: 1.0           # vehicle seconds per wall second: 1 for aircraft; uav-sim's --speed for SITL

@@ -145,6 +145,18 @@ class WebConfig:
 
 
 @dataclass(frozen=True)
+class FenceConfig:
+    """When the daemon reads each vehicle's geofence (MAV_MISSION_TYPE_FENCE), wall seconds."""
+
+    # Neither autopilot tells a GCS that another one changed the fence in a form pymavlink
+    # 2.4.50 decodes (PX4's MISSION_CURRENT.fence_id is a newer extension), so it is re-read.
+    refresh_s: float = 30.0
+    retry_min_s: float = 1.0  # a failed read is retried after this, doubling each time
+    retry_max_s: float = 30.0
+    max_distance_km: float = 200.0  # a fence point further from the origin refuses the fence
+
+
+@dataclass(frozen=True)
 class Config:
     path: str
     identity: Identity
@@ -162,6 +174,7 @@ class Config:
     signing: Signing | None = None  # MAVLink 2 signing on every link (key read at load time)
     records: RecordsConfig | None = None  # flight records; None: none kept
     web: WebConfig | None = None  # the live map; None: not served
+    fence: FenceConfig = FenceConfig()  # reading the vehicles' geofences
 
     @property
     def home_at_seq0(self) -> bool:

@@ -21,6 +21,7 @@ from planner_service.config import (
     Config,
     Endpoint,
     EnemyConfig,
+    FenceConfig,
     Identity,
     LinkConfig,
     OwnUavConfig,
@@ -88,6 +89,7 @@ def _endpoint_text(text: str) -> str:
 
 _LINK = LinkConfig(Endpoint("udpin", "127.0.0.1", 14550))
 _TRACKS = TrackLimits()
+_FENCE = FenceConfig()
 _RECORDS = RecordsConfig(Path())
 Compid = Annotated[Whole, Field(ge=1, le=255)]
 
@@ -269,6 +271,28 @@ class TracksSection(Section):
         return TrackLimits(**dict(self))
 
 
+class FenceSection(Section):
+    """Reading each vehicle's geofence (MAV_MISSION_TYPE_FENCE), wall-clock seconds."""
+
+    refresh_s: Number = Field(_FENCE.refresh_s, ge=1, le=3600)
+    """Re-read each vehicle's fence this often (no change signal we can decode exists)."""
+    retry_min_s: Number = Field(_FENCE.retry_min_s, gt=0, le=600)
+    """A failed read is retried after this, doubling up to retry_max_s."""
+    retry_max_s: Number = Field(_FENCE.retry_max_s, gt=0, le=3600)
+    """The longest wait between retries of a failed read."""
+    max_distance_km: Number = Field(_FENCE.max_distance_km, gt=0, le=20000)
+    """A fence with a point further than this from the origin is refused (the last is kept)."""
+
+    @model_validator(mode="after")
+    def _retry_order(self) -> FenceSection:
+        if self.retry_max_s < self.retry_min_s:
+            raise invalid("retry_max_s", f"must be >= {self.retry_min_s:g} (retry_min_s)")
+        return self
+
+    def fence(self) -> FenceConfig:
+        return FenceConfig(**dict(self))
+
+
 class SigningSection(Section):
     """MAVLink 2 signing on every link; no key_file, no signing."""
 
@@ -364,6 +388,7 @@ class ConfigFile(Section):
     dt_s: Number | None = Field(None, ge=0.05, le=60)
     """The RHC control horizon Δt; default: the planner parameters' dt_s."""
     tracks: TracksSection = Field(default_factory=TracksSection)
+    fence: FenceSection = Field(default_factory=FenceSection)
     control_socket: Text = DEFAULT_CONTROL_SOCKET
     """AF_UNIX, mode 0600, for planner-service status and missions."""
     log_level: Literal["DEBUG", "INFO", "WARNING", "ERROR"] = "INFO"
@@ -426,4 +451,5 @@ class ConfigFile(Section):
             signing=self.signing.signing(path),
             records=self.records.records(path),
             web=None if self.web is None else self.web.web(),
+            fence=self.fence.fence(),
         )

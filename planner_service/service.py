@@ -34,6 +34,7 @@ from typing import TYPE_CHECKING, Any
 
 from planner_service.config import Config
 from planner_service.control import ControlError, ControlServer
+from planner_service.fence_watch import FenceWatch
 from planner_service.mavlink.link import Link
 from planner_service.mavlink.mission_client import MissionClient
 from planner_service.mavlink.mission_items import first_seq, mission_items
@@ -56,6 +57,7 @@ if TYPE_CHECKING:
 
 log = logging.getLogger("planner-service")
 
+FENCE_UNKNOWN = "FENCE_UNKNOWN"  # OwnState.operator_mode of a UAV whose fence was never read
 UINT16_MAX_TOTAL = 65535  # MISSION_CURRENT.total "unknown" when the extension is absent
 KEPT_CYCLES = 20
 LOOP_PROBE_S = 0.005
@@ -179,6 +181,20 @@ class Service:
             )
             for u in c.own
         }
+        # Each vehicle's geofence, read over the mission protocol under its uploader's transfer
+        # lock (fence_watch.py); a vehicle whose fence is not known yet is not commanded.
+        self.fences = {
+            u.id: FenceWatch(
+                u.id,
+                self.uploaders[u.id].client,
+                self.uploaders[u.id].lock,
+                c.origin,
+                c.fence,
+                heard=functools.partial(self._heard, u.sysid),
+                autopilot=functools.partial(self._autopilot, u.sysid),
+            )
+            for u in c.own
+        }
         self._operator_held: set[str] = set()
         self.infeasible_cycles = 0  # cycles whose best plan broke a constraint (still flown)
         self.cut_short_cycles = 0  # cycles whose search the planning deadline stopped
@@ -250,6 +266,8 @@ class Service:
         for up in self.uploaders.values():
             up.client.__enter__()
             up.start()
+        for watch in self.fences.values():
+            watch.start()
         self._tasks.append(asyncio.create_task(self.probe.run(), name="loop-probe"))
         if self.recorder is not None:
             self._tasks.append(asyncio.create_task(self.recorder.run(), name="records"))
@@ -272,6 +290,8 @@ class Service:
             task.cancel()
         await asyncio.gather(*self._tasks, return_exceptions=True)
         self._tasks.clear()
+        for watch in self.fences.values():
+            await watch.stop()
         for up in self.uploaders.values():
             await up.stop()
             up.client.__exit__()
@@ -322,7 +342,7 @@ class Service:
         first_heard: float | None = None
         last_log = time.monotonic()
         wait_s = self.config.tracks.first_reports_wait_s / self.config.time_scale
-        while not stop.is_set() and not self.tracks.all_heard():
+        while not stop.is_set() and not (self.tracks.all_heard() and self._fences_tried()):
             now = time.monotonic()
             if first_heard is None and self.tracks.own:
                 first_heard = now
@@ -342,6 +362,19 @@ class Service:
         """WATCHDOG=1 only while cycles complete (``sdnotify.ProgressWatchdog``)."""
         await self.watchdog.run()
 
+    def _heard(self, sysid: int) -> bool:
+        return sysid in self.link.systems
+
+    def _autopilot(self, sysid: int) -> int | None:
+        heard = self.link.systems.get(sysid)
+        return None if heard is None else heard.autopilot
+
+    def _fences_tried(self) -> bool:
+        """Every vehicle's fence read, or tried once: the first plan waits for that too (a
+        vehicle whose fence is unknown is not commanded), within first_reports_wait_s."""
+        return all(w.known or w.counters.timeouts + w.counters.rejected + w.counters.invalid
+                   + w.counters.errors for w in self.fences.values())  # fmt: skip
+
     def _on_mission_current(self, msg: Message) -> None:
         if msg.get_type() != "MISSION_CURRENT":
             return
@@ -351,8 +384,9 @@ class Service:
         total = int(getattr(msg, "total", UINT16_MAX_TOTAL))  # MAVLink 2 extension fields
         state = int(getattr(msg, "mission_state", 0))
         self.mission_current[uid] = (int(msg.seq), total)
-        if total == 0 or state == mavlink2.MISSION_STATE_NO_MISSION:
-            self.uploaders[uid].vehicle_has_no_mission()
+        no_mission = total == 0 or state == mavlink2.MISSION_STATE_NO_MISSION
+        if no_mission and self.uploaders[uid].vehicle_has_no_mission():
+            self.fences[uid].poke()  # a reboot or a clear: its fence may be new too
 
     def _with_predictions(self, snap: Snapshot, now: float) -> Snapshot:
         """Silent UAVs flown on along the mission they hold (``silent_track``)."""
@@ -385,8 +419,9 @@ class Service:
                         k, plan.t_s, worst[0], worst[1])  # fmt: skip
 
     def commanded(self, uav_id: str) -> bool:
-        """Ours to upload to: its HEARTBEAT says it flies its mission (not the operator's)."""
-        return self.tracks.own_mode(uav_id) is None
+        """Ours to upload to: its HEARTBEAT says it flies its mission (not the operator's), and
+        its geofence is known (never read: nothing is safe by default, fence_watch.py)."""
+        return self.tracks.own_mode(uav_id) is None and self.fences[uav_id].known
 
     def take_snapshot(self) -> Snapshot:
         """One instant of every track, with the engagement bookkeeping applied: a UAV is done
@@ -410,7 +445,21 @@ class Service:
             log.warning("never heard: %s (planned without them; a UAV hunting one is held)",
                         ", ".join(report.never_heard) or "none now")  # fmt: skip
         self._report = report
+        snap = self._with_fences(snap)
         return self._with_predictions(snap, now) if report.silent_own else snap
+
+    def _with_fences(self, snap: Snapshot) -> Snapshot:
+        """Each UAV held to the geofence its vehicle holds too, as one more airspace (after the
+        scenario's no-fly zones); a UAV whose fence was never read is not commanded: planned
+        around like one the operator holds (``FENCE_UNKNOWN``), never planned for."""
+        own = []
+        for u in snap.own:
+            watch = self.fences[u.id]
+            if watch.known:
+                own.append(replace(u, airspaces=(*u.airspaces, *watch.airspaces())))
+            else:
+                own.append(replace(u, operator_mode=u.operator_mode or FENCE_UNKNOWN))
+        return replace(snap, own=tuple(own))
 
     def _snapshot(self, now: float, t_s: float) -> tuple[Snapshot, SnapshotReport]:
         return self.tracks.snapshot(now, t_s, self.done, self.hunting, set(self.struck_by))
@@ -637,6 +686,7 @@ class Service:
                 "lost": list(self._report.lost_enemies),
             },
             "last_cycles": [asdict(m) for m in self.cycles],
+            "fences": {uid: w.status(now) for uid, w in self.fences.items()},
             "uploads": {
                 uid: {**asdict(up.counters), "busy": up.busy, "last_error": up.last_error}
                 for uid, up in self.uploaders.items()

@@ -77,7 +77,26 @@ def status_text(s: dict[str, Any]) -> str:
             f"{u['timeouts']}, superseded {u['superseded']}, unchanged {u['skipped_unchanged']}, "
             f"withheld {u.get('withheld', 0)}, retries {u['retries']}{error}"
         )
+    lines += _fence_lines(s.get("fences"))
     return "\n".join(lines)
+
+
+def _fence_lines(fences: dict[str, Any] | None) -> list[str]:
+    """Each vehicle's geofence as the daemon last read it (fence_watch.py)."""
+    if not fences:
+        return []
+    lines = ["geofences:"]
+    for uid, f in fences.items():
+        age = "never read" if f["age_s"] is None else f"read {f['age_s']:.0f} s ago"
+        failed = f["timeouts"] + f["rejected"] + f["invalid"] + f["errors"]
+        error = f", last error: {f['last_error']}" if f["last_error"] else ""
+        held = " (not commanded until read)" if f["state"] == "unknown" else ""
+        lines.append(
+            f"  {uid:<8} {f['state']}{held}, {age}, reads {f['reads']}, changes {f['changes']}, "
+            f"failures {failed} (timeouts {f['timeouts']}, rejected {f['rejected']}, invalid "
+            f"{f['invalid']}){error}"
+        )
+    return lines
 
 
 def _assignment_lines(a: dict[str, Any] | None) -> list[str]:

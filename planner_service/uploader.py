@@ -100,6 +100,9 @@ class VehicleUploader:
     _wake: asyncio.Event = field(default_factory=asyncio.Event)
     _task: asyncio.Task[None] | None = None
     busy: bool = False
+    # One transfer at a time with this vehicle, whatever its kind: the fence reads
+    # (fence_watch.py) take the same lock, so they never interleave with an upload.
+    lock: asyncio.Lock = field(default_factory=asyncio.Lock)
 
     def start(self) -> None:
         self._task = asyncio.create_task(self._run(), name=f"uploader-{self.uav.id}")
@@ -128,16 +131,17 @@ class VehicleUploader:
             for a, b in zip(old, waypoints, strict=True)
         )
 
-    def vehicle_has_no_mission(self) -> None:
+    def vehicle_has_no_mission(self) -> bool:
         """MISSION_CURRENT says total 0 / NO_MISSION: a reboot or a clear lost what we sent,
         so the next plan goes up even if it did not change. Ignored while a transfer runs (a
-        vehicle may report an empty list mid-upload)."""
+        vehicle may report an empty list mid-upload). True when it was taken as such."""
         if self._sent is None or self.busy or self._queued is not None:
-            return
+            return False
         self.counters.no_mission_reported += 1
         self._sent = None
         self.held = None
         log.warning("%s: vehicle reports no mission; it will be uploaded again", self.uav.id)
+        return True
 
     def resume(self) -> None:
         """Back under our command (mission mode again): the next plan goes up even if it did
@@ -164,11 +168,12 @@ class VehicleUploader:
                 self._sent = None
                 job.done.set_result(UploadOutcome(self.uav.id, "withheld", "operator's mode"))
                 continue
-            self.busy = True
-            try:
-                outcome = await self._upload(job)
-            finally:
-                self.busy = False
+            async with self.lock:
+                self.busy = True
+                try:
+                    outcome = await self._upload(job)
+                finally:
+                    self.busy = False
             if not job.done.done():
                 job.done.set_result(outcome)
 

@@ -41,7 +41,7 @@ from swarm_common.mavlink import (
 )
 from swarm_common.scenario import GeoOrigin
 
-MAV_MISSION_TYPE_FENCE = int(mavlink2.MAV_MISSION_TYPE_FENCE)
+MAV_MISSION_TYPE_FENCE = int(mavlink2.MAV_MISSION_TYPE_FENCE)  # swarm_common.mavlink has it too
 STORED_TYPES = frozenset({MAV_MISSION_TYPE_MISSION, MAV_MISSION_TYPE_FENCE})
 
 log = logging.getLogger(__name__)

@@ -7,12 +7,14 @@ Protocol (mavlink-devguide services/mission.md; DESIGN.md "MAVLink mapping"):
   MISSION_COUNT is re-sent while no request has come. INVALID_SEQUENCE mid-transfer is ArduPilot's
   non-fatal complaint and does not end the transfer; any other error ACK does, with that error.
 - download: MISSION_REQUEST_LIST -> MISSION_COUNT -> MISSION_REQUEST_INT/MISSION_ITEM_INT per item
-  (we pull, re-requesting on the item timeout) -> MISSION_ACK ACCEPTED.
+  (we pull, re-requesting on the item timeout) -> MISSION_ACK ACCEPTED; of the mission, or with
+  ``mission_type`` MAV_MISSION_TYPE_FENCE of the geofence the vehicle holds (same protocol).
 - set current: MAV_CMD_DO_SET_MISSION_CURRENT in COMMAND_LONG; if the vehicle does not support it,
   the superseded MISSION_SET_CURRENT; either way confirmed by MISSION_CURRENT.seq.
 
 Replies are filtered by source system/component, by target_system/target_component (replies meant
-for another GCS on the network are not ours) and by mission_type.
+for another GCS on the network are not ours) and by mission_type: the type of the transfer running
+(one at a time; callers serialise), so a late reply of a fence download never ends an upload.
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ from dataclasses import dataclass
 from planner_service.config import LinkConfig
 from planner_service.mavlink.link import Link
 from swarm_common.mavlink import (
+    MAV_MISSION_TYPE_FENCE,
     MAV_MISSION_TYPE_MISSION,
     Message,
     mavlink2,
@@ -132,6 +135,7 @@ class MissionClient:
         self._queue: asyncio.Queue[Message] = asyncio.Queue()
         self._stop_listening: Callable[[], None] | None = None
         self.current_seq: int | None = None  # last MISSION_CURRENT.seq
+        self._mission_type = MAV_MISSION_TYPE_MISSION  # of the transfer running (or last run)
 
     @property
     def timing(self) -> LinkConfig:
@@ -174,7 +178,7 @@ class MissionClient:
             )
         if int(msg.target_system) != me.sysid or int(msg.target_component) not in (me.compid, 0):
             return False
-        return int(getattr(msg, "mission_type", 0)) == MAV_MISSION_TYPE_MISSION
+        return int(getattr(msg, "mission_type", 0)) == self._mission_type
 
     async def _next(self, kinds: tuple[str, ...], timeout: float) -> Message | None:
         """The next message of ``kinds``; None on timeout."""
@@ -202,6 +206,7 @@ class MissionClient:
 
     async def upload(self, items: Sequence[MissionItemInt]) -> UploadReport:
         """Upload ``items`` (seq 0..n-1); raises MissionTimeout or MissionRejected."""
+        self._mission_type = MAV_MISSION_TYPE_MISSION
         self._drain()
         timing = self.timing  # one transfer, one link's settings, even if the vehicle moves
         started = time.monotonic()
@@ -256,14 +261,14 @@ class MissionClient:
 
     # --- download -------------------------------------------------------------------------
 
-    async def download(self) -> list[MissionItemInt]:
-        """The mission the vehicle holds, as it reports it (ArduPilot: home at seq 0)."""
+    async def download(self, mission_type: int = MAV_MISSION_TYPE_MISSION) -> list[MissionItemInt]:
+        """The mission (or fence) the vehicle holds, as it reports it (ArduPilot's mission: home
+        at seq 0)."""
+        self._mission_type = mission_type
         self._drain()
         timing = self.timing
         count_msg = await self._ask(
-            mavlink2.MAVLink_mission_request_list_message(
-                self.sysid, self.compid, MAV_MISSION_TYPE_MISSION
-            ),
+            mavlink2.MAVLink_mission_request_list_message(self.sysid, self.compid, mission_type),
             "MISSION_COUNT",
             lambda m: True,
             timing.mission_timeout_s,
@@ -273,7 +278,7 @@ class MissionClient:
         for seq in range(int(count_msg.count)):
             msg = await self._ask(
                 mavlink2.MAVLink_mission_request_int_message(
-                    self.sysid, self.compid, seq, MAV_MISSION_TYPE_MISSION
+                    self.sysid, self.compid, seq, mission_type
                 ),
                 "MISSION_ITEM_INT",
                 _seq_is(seq),
@@ -283,10 +288,14 @@ class MissionClient:
             items.append(MissionItemInt.of(msg))
         self._send(
             mavlink2.MAVLink_mission_ack_message(
-                self.sysid, self.compid, mavlink2.MAV_MISSION_ACCEPTED, MAV_MISSION_TYPE_MISSION
+                self.sysid, self.compid, mavlink2.MAV_MISSION_ACCEPTED, mission_type
             )
         )
         return items
+
+    async def download_fence(self) -> list[MissionItemInt]:
+        """The geofence the vehicle holds (MAV_MISSION_TYPE_FENCE items, seq 0..)."""
+        return await self.download(MAV_MISSION_TYPE_FENCE)
 
     async def _ask(
         self,
