@@ -77,11 +77,11 @@ def status_text(s: dict[str, Any]) -> str:
             f"{u['timeouts']}, superseded {u['superseded']}, unchanged {u['skipped_unchanged']}, "
             f"withheld {u.get('withheld', 0)}, retries {u['retries']}{error}"
         )
-    lines += _fence_lines(s.get("fences"))
+    lines += fence_lines(s.get("fences"))
     return "\n".join(lines)
 
 
-def _fence_lines(fences: dict[str, Any] | None) -> list[str]:
+def fence_lines(fences: dict[str, Any] | None) -> list[str]:
     """Each vehicle's geofence as the daemon last read it (fence_watch.py)."""
     if not fences:
         return []

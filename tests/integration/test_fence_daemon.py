@@ -1,0 +1,200 @@
+"""The daemon reads each vehicle's geofence: loaded with MAVProxy (`fence load`), read back over
+the mission protocol into the snapshot's airspaces; a read that times out is counted, retried with
+backoff, and shown in status, and a vehicle whose fence was never read is not commanded."""
+
+from __future__ import annotations
+
+import asyncio
+import socket
+from pathlib import Path
+
+import pytest
+
+from planner_service.config import Endpoint, FenceConfig, Identity, LinkConfig
+from planner_service.demo import free_udp_port
+from planner_service.fence_watch import FenceWatch
+from planner_service.mavlink.link import Link
+from planner_service.mavlink.mission_client import MissionClient
+from planner_service.status_view import fence_lines
+from swarm_common import fence
+from swarm_common.fence import FenceItem, fence_items
+from swarm_common.mavlink import Decoder, Encoder, mavlink2
+from swarm_common.scenario import GeoOrigin, load_scenario
+from swarm_common.zones import Airspace, CircleZone, PolygonZone
+from tests.integration.inprocess import sim_and_service, wait_for
+from tests.mavproxy import MavProxy, start_mavproxy
+
+ROOT = Path(__file__).resolve().parents[2]
+PAPER = ROOT / "config" / "scenario-paper.yaml"
+INCLUDE = PolygonZone(((-11.0, -11.0), (11.0, -11.0), (11.0, 11.0), (-11.0, 11.0)), inclusion=True)
+EXCLUDE = PolygonZone(((-1.5, -1.0), (1.5, -1.0), (0.0, 1.5)))
+FAST = FenceConfig(refresh_s=1.0, retry_min_s=0.3, retry_max_s=1.0)
+
+
+def wpl(items: list[FenceItem]) -> str:
+    """A QGC WPL 110 file of fence items, as MAVProxy's `fence save` writes one."""
+    lines = ["QGC WPL 110"]
+    for i in items:
+        lines.append("\t".join(str(v) for v in (
+            i.seq, 0, 0, i.command, f"{i.param1:.6f}", "0.000000", "0.000000", "0.000000",
+            f"{i.x / 1e7:.8f}", f"{i.y / 1e7:.8f}", "0.000000", 1,
+        )))  # fmt: skip
+    return "\n".join(lines) + "\n"
+
+
+def assert_zones_close(got: Airspace, want: Airspace, tol_km: float = 2e-4) -> None:
+    assert len(got.zones) == len(want.zones)
+    for a, b in zip(got.zones, want.zones, strict=True):
+        assert type(a) is type(b) and a.inclusion == b.inclusion
+        if isinstance(a, PolygonZone) and isinstance(b, PolygonZone):
+            for p, q in zip(a.vertices_km, b.vertices_km, strict=True):
+                assert p == pytest.approx(q, abs=tol_km)
+
+
+async def load_fence_with_mavproxy(port: int, sysid: int, path: Path, work: Path) -> None:
+    proc = await start_mavproxy(port, sysid, work)
+    mp = MavProxy(proc)
+    try:
+        await mp.wait_for("ARMED", 20)
+        await mp.command(f"fence load {path}")
+        await mp.wait_for("Sent all", 20)
+    finally:
+        proc.kill()
+        await proc.wait()
+
+
+@pytest.mark.parametrize("profile", ["px4", "ardupilot"])
+async def test_mavproxy_fence_reaches_the_snapshot(short_dir: Path, profile: str) -> None:
+    scenario = load_scenario(PAPER)
+    airspace = Airspace((INCLUDE, EXCLUDE))
+    path = short_dir / "fence.txt"
+    path.write_text(wpl(fence_items(airspace, scenario.origin, (0.0, -9.0))))
+    mp_port = free_udp_port()
+    async with sim_and_service(
+        short_dir, PAPER, profile=profile, extra_ports=(mp_port,), fence=FAST
+    ) as (sim, service, _):
+        watch = service.fences["UAV0"]
+        await wait_for(lambda: watch.state == "none", 20.0)  # the sim starts without a fence
+        await load_fence_with_mavproxy(mp_port, 1, path, short_dir)
+        vehicle = sim.vehicles[0]
+        await wait_for(lambda: bool(vehicle.missions.fence), 10.0)
+        await wait_for(lambda: watch.state == "zones", 10.0)  # the next periodic read
+        held = vehicle.fence_airspace()
+        assert_zones_close(held, airspace)
+        snap = service.take_snapshot()
+        u0 = next(u for u in snap.own if u.id == "UAV0")
+        # The fence is the UAV's last airspace (after the scenario's no-fly zones, if any).
+        assert u0.airspaces[-1:] == vehicle.fence_airspaces()
+        assert_zones_close(u0.airspaces[-1], airspace)
+        assert watch.counters.changes == 1
+        status = service.status()["fences"]["UAV0"]
+        assert status["state"] == "2 zones" and status["inclusions"] == 1
+        assert status["exclusions"] == 1 and status["timeouts"] == 0
+        # The other vehicles hold no fence, and are still held to nothing.
+        assert service.fences["UAV1"].state == "none"
+        u1 = next(u for u in snap.own if u.id == "UAV1")
+        assert u1.airspaces == ()
+        # Never interleaved with the uploads: the mission it holds is still the daemon's.
+        assert service.uploaders["UAV0"].counters.rejected == 0
+
+
+class SilentVehicle:
+    """A vehicle on a real loopback socket: HEARTBEATs, and fence answers only when told."""
+
+    def __init__(self, daemon_port: int, sysid: int = 7) -> None:
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", 0))
+        self.sock.setblocking(False)
+        self.daemon = ("127.0.0.1", daemon_port)
+        self.encoder = Encoder(sysid, 1)
+        self.decoder = Decoder()
+        self.answer = False
+        self.requests = 0
+
+    def send(self, msg: mavlink2.MAVLink_message) -> None:
+        self.sock.sendto(self.encoder.encode(msg), self.daemon)
+
+    async def run(self) -> None:
+        heartbeat = mavlink2.MAVLink_heartbeat_message(1, 12, 0, 0, 4, 3)
+        while True:
+            self.send(heartbeat)
+            await asyncio.sleep(0.05)
+            while True:
+                try:
+                    data = self.sock.recv(2048)
+                except BlockingIOError:
+                    break
+                for msg in self.decoder.decode(data):
+                    if msg.get_type() == "MISSION_REQUEST_LIST":
+                        self.requests += 1
+                        if self.answer:
+                            self.send(mavlink2.MAVLink_mission_count_message(245, 190, 0, 1))
+
+
+async def test_fence_read_timeout_is_counted_retried_and_shown(short_dir: Path) -> None:
+    port = free_udp_port()
+    link = Link((Endpoint("udpin", "127.0.0.1", port),), Identity())
+    await link.open()
+    vehicle = SilentVehicle(port)
+    fake = asyncio.create_task(vehicle.run())
+    timing = LinkConfig(Endpoint("udpin", "127.0.0.1", port), 0.15, 0.1, 1)
+    client = MissionClient(link, 7, 1, timing)
+    settings = FenceConfig(refresh_s=0.5, retry_min_s=0.2, retry_max_s=0.4)
+    watch = FenceWatch(
+        "UAV7", client, asyncio.Lock(), GeoOrigin(47.4, 8.5, 0.0), settings,
+        heard=lambda: 7 in link.systems, autopilot=lambda: 12,
+    )  # fmt: skip
+    try:
+        with client:
+            watch.start()
+            await wait_for(lambda: watch.counters.timeouts >= 3, 10.0)
+            assert watch.state == "unknown" and not watch.known and watch.airspaces() == ()
+            s = watch.status(0.0)
+            assert s["state"] == "unknown" and s["age_s"] is None and s["failures_in_row"] >= 3
+            assert "timeout" in s["last_error"]
+            assert vehicle.requests >= 2 * 3  # each read: the request and its one retry
+            text = "\n".join(fence_lines({watch.uav_id: watch.status(0.0)}))
+            assert "UAV7     unknown (not commanded until read), never read" in text
+            vehicle.answer = True
+            await wait_for(lambda: watch.state == "none", 5.0)
+            assert watch.counters.reads >= 1
+            # Silent again: the read fails, the last fence read is kept.
+            vehicle.answer = False
+            failed = watch.counters.timeouts
+            await wait_for(lambda: watch.counters.timeouts > failed, 5.0)
+            assert watch.state == "none" and watch.known
+            await watch.stop()
+    finally:
+        await watch.stop()
+        fake.cancel()
+        await asyncio.gather(fake, return_exceptions=True)
+        vehicle.sock.close()
+        await link.aclose()
+
+
+def test_unknown_fence_is_not_commanded_and_a_known_one_is_held_to(paper_config_service) -> None:  # type: ignore[no-untyped-def]
+    service = paper_config_service
+    snap = _snapshot_of(service)
+    u0 = next(u for u in service._with_fences(snap).own if u.id == "UAV0")
+    assert u0.operator_mode == "FENCE_UNKNOWN" and not u0.commanded
+    disc = Airspace((CircleZone(0.0, 0.0, 1.0),))
+    service.fences["UAV0"].fence = fence.Fence(disc)
+    u0 = next(u for u in service._with_fences(snap).own if u.id == "UAV0")
+    assert u0.operator_mode is None and u0.airspaces == (disc,)
+
+
+@pytest.fixture
+def paper_config_service(tmp_path: Path):  # type: ignore[no-untyped-def]
+    from planner_service.demo import config_for
+    from planner_service.service import Service
+
+    config = config_for(load_scenario(PAPER), free_udp_port(), tmp_path / "c.sock", speed=1.0,
+                        profile="px4", seed=1)  # fmt: skip
+    return Service(config, control=False)
+
+
+def _snapshot_of(service):  # type: ignore[no-untyped-def]
+    from planner_service.planning.snapshot import OwnState, Snapshot
+
+    own = tuple(OwnState(u.id, 0.0, 0.0, 0.0, u.target) for u in service.config.own)
+    return Snapshot(0.0, own, ())
