@@ -94,6 +94,9 @@ class PlannerParams:
     # flown-path model leaves out (docs/performance.md "Tracking error").
     threat_margin_km: float = 0.1
     separation_margin_km: float = 0.1
+    # Planned clearance from the no-fly zones' edges (planning/terms.zone_term), for the same
+    # reasons: latency and the waypoint acceptance radius (docs/performance.md).
+    zone_margin_km: float = 0.1
     # For this many seconds of each plan the UAV must stay beyond an enemy's missile range of
     # wherever that enemy could be if it turned toward it now (planning/terms.escape_term).
     # None: the time the vehicle takes to turn half a circle (15 s at 12 deg/s), after which it

@@ -209,6 +209,8 @@ class PlannerSection(Section):
     """Planned clearance beyond the threat and missile radii."""
     separation_margin_km: Number = Field(_P.separation_margin_km, ge=0, le=10)
     """Planned clearance beyond d_min."""
+    zone_margin_km: Number = Field(_P.zone_margin_km, ge=0, le=10)
+    """Planned clearance from the no-fly zones' edges (no_fly:)."""
     escape_s: Number | None = Field(None, ge=0, le=60)
     """Seconds of each plan clear of an enemy's reach if it turned now; default: half a turn."""
     hold_when_done: Flag = _P.hold_when_done

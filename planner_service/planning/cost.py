@@ -59,7 +59,9 @@ from planner_service.planning.terms import (
     spacing_term,
     sweep_margin,
     yaw_term,
+    zone_term,
 )
+from swarm_common.zones import Airspace, CircleZone
 
 __all__ = [
     "Evaluation",
@@ -107,6 +109,9 @@ class PlanBreakdown:
     min_threat_distance_km: float
     min_separation_km: float
     max_abs_coordinate_km: float
+    # The flown path's least clearance from the no-fly zones (outside the exclusions, inside the
+    # inclusions), exact below terms.ZONE_NEAR_KM; inf with no zone near.
+    min_zone_km: float = float("inf")
 
     @property
     def feasible(self) -> bool:
@@ -134,6 +139,7 @@ class PlanBreakdown:
             min_threat_distance_km=min(p.min_threat_distance_km for p in parts),
             min_separation_km=min(p.min_separation_km for p in parts),
             max_abs_coordinate_km=max(p.max_abs_coordinate_km for p in parts),
+            min_zone_km=min(p.min_zone_km for p in parts),
         )
 
     @property
@@ -160,6 +166,9 @@ def evaluate_rows(
     k: FloatArray,
     same_index: bool,
     group: np.ndarray,
+    zones: FloatArray,
+    edges: FloatArray,
+    applies: FloatArray,
     scratch: tuple[FloatArray, ...],
     rows: FloatArray,
 ) -> None:
@@ -192,6 +201,8 @@ def evaluate_rows(
     yaw_term(vx, vy, uav, k, group, rows)
     segment_term(vx, vy, dur, uav, k, group, rows)
     boundary_term(vx, vy, t0, bulge, judged, uav, k, group, rows)
+    zone_term(clear_x, clear_y, clear_dur, clear_t0, clear_pad, judged, zones, edges, applies, k,
+              group, rows)  # fmt: skip
     sweep_margin(sweep, group, rows)
     n_groups, n = rows.shape[1], rows.shape[2]
     for g in range(n_groups):
@@ -234,6 +245,10 @@ class CostModel:
         self.same_index = p.separation == "same_index"
         self.group = np.ascontiguousarray(p.group, dtype=np.int64)
         self.n_groups = int(self.group.max()) + 1 if self.group.size else 1
+        held = p.held
+        zones, edges = pack_zones(p.airspaces if held.any() else ())
+        self.zones, self.edges = zones.astype(dt), edges.astype(dt)
+        self.applies = np.ascontiguousarray(held.T, dtype=dt).reshape(len(p.airspaces), f.n_uavs)
         self._scratch: dict[tuple[int, int], tuple[tuple[FloatArray, ...], FloatArray]] = {}
 
     def scratch(self, n: int, slot: int = 0) -> tuple[tuple[FloatArray, ...], FloatArray]:
@@ -310,8 +325,8 @@ class CostModel:
         buffers, rows = self.scratch(offsets.shape[0], slot)
         evaluate_rows(
             y, self.uav, self.stations, self.disc, self.pairs, self.fixed_pairs,
-            self.fixed_lines, self.spacing_pairs, self.k, self.same_index, self.group, buffers,
-            rows,
+            self.fixed_lines, self.spacing_pairs, self.k, self.same_index, self.group,
+            self.zones, self.edges, self.applies, buffers, rows,
         )  # fmt: skip
         return rows
 
@@ -327,10 +342,40 @@ def scalars(p: HorizonProblem) -> FloatArray:
     k[flight.K_MIN_SEPARATION] = lim.min_separation_km
     k[flight.K_HALF_WIDTH] = lim.area_half_width_km
     k[flight.K_AFTER_STRIKE] = p.escape_s
+    k[flight.K_ZONE_MARGIN] = p.zone_margin_km
     (k[flight.K_W_YAW], k[flight.K_W_LENGTH], k[flight.K_W_THREAT], k[flight.K_W_SEPARATION]) = (
         p.weights
     )
     return k
+
+
+def pack_zones(airspaces: Sequence[Airspace]) -> tuple[FloatArray, FloatArray]:
+    """The airspaces' zones as ``terms.zone_term`` reads them: rows (N_ZONE_ROWS, Z), zone z in
+    airspace ``zones[Z_AIRSPACE, z]`` (the index in ``airspaces``), and every polygon's edges
+    (4, E), each closed back to its first vertex."""
+    rows: list[list[float]] = []
+    edges: list[tuple[float, float, float, float]] = []
+    for a, airspace in enumerate(airspaces):
+        for z in airspace.zones:
+            row = [0.0] * terms.N_ZONE_ROWS
+            row[terms.Z_INCLUSION], row[terms.Z_AIRSPACE] = float(z.inclusion), float(a)
+            if isinstance(z, CircleZone):
+                row[terms.Z_KIND] = terms.Z_CIRCLE
+                row[terms.Z_X], row[terms.Z_Y], row[terms.Z_RADIUS] = z.x_km, z.y_km, z.radius_km
+                r = z.radius_km
+                xs, ys = [z.x_km - r, z.x_km + r], [z.y_km - r, z.y_km + r]
+            else:
+                row[terms.Z_KIND] = terms.Z_POLYGON
+                ring = z.vertices_km
+                row[terms.Z_FIRST], row[terms.Z_COUNT] = len(edges), len(ring)
+                edges += [(*ring[i], *ring[(i + 1) % len(ring)]) for i in range(len(ring))]
+                xs, ys = [x for x, _ in ring], [y for _, y in ring]
+            row[terms.Z_XLO], row[terms.Z_XHI] = min(xs), max(xs)
+            row[terms.Z_YLO], row[terms.Z_YHI] = min(ys), max(ys)
+            rows.append(row)
+    zones = np.array(rows, dtype=float).reshape(-1, terms.N_ZONE_ROWS).T
+    out = np.array(edges, dtype=float).reshape(-1, 4).T
+    return np.ascontiguousarray(zones), np.ascontiguousarray(out)
 
 
 def _disc_rows(d: DiscLists) -> FloatArray:
@@ -430,4 +475,5 @@ def _breakdown_of(rows: FloatArray) -> PlanBreakdown:
         min_threat_distance_km=finite("min_threat_km"),
         min_separation_km=finite("min_separation_km"),
         max_abs_coordinate_km=float(rows[ROW["max_coordinate_km"]]),
+        min_zone_km=finite("min_zone_km"),
     )

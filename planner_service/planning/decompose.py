@@ -64,9 +64,9 @@ def subproblem(
     problem: HorizonProblem, members: np.ndarray, group_of: np.ndarray | None = None
 ) -> HorizonProblem:
     """The part of ``problem`` that concerns the planned UAVs ``members``: their frame rows,
-    headings, discs and strike targets; the fixed tracks (aircraft not planned) stay, and the
-    broad phases run again on the part. ``group_of``: the part's UAVs' subproblems, when
-    several independent ones are searched together on it."""
+    headings, discs, strike targets and airspaces (no-fly zones); the fixed tracks (aircraft
+    not planned) stay, and the broad phases run again on the part. ``group_of``: the part's
+    UAVs' subproblems, when several independent ones are searched together on it."""
     f = problem.frame
     rows = np.asarray(members, dtype=int)
     frame = EqualStepFrame(
@@ -75,8 +75,10 @@ def subproblem(
     d = problem.discs
     discs = Discs(d.pos, d.vel, d.missile_km, d.keepout_km, d.threat_km, d.mask[rows])
     strike = None if problem.strike_target is None else problem.strike_target[rows]
+    held = problem.held[rows]  # the part's UAVs keep their own airspaces
     return replace(problem, frame=frame, heading_rad=problem.heading_rad[rows], discs=discs,
-                   strike_target=strike, group_of=group_of, cache={})  # fmt: skip
+                   strike_target=strike, group_of=group_of, airspace_mask=held,
+                   cache={})  # fmt: skip
 
 
 def group_settings(settings: FireflySettings, dimension: int, m: int) -> FireflySettings:

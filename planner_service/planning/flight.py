@@ -69,7 +69,8 @@ N_UAV_ROWS = 14
 # Scalars, entries of ``k`` (in the working precision).
 K_SPEED, K_RADIUS, K_HORIZON, K_MAX_YAW, K_MIN_SEGMENT, K_MIN_SEPARATION = range(6)
 K_HALF_WIDTH, K_W_YAW, K_W_LENGTH, K_W_THREAT, K_W_SEPARATION, K_AFTER_STRIKE = range(6, 12)
-N_SCALARS = 12
+K_ZONE_MARGIN = 12  # planned clearance from the no-fly zones' edges (terms.zone_term)
+N_SCALARS = 13
 # Compile-time constants of the kernels. Clamps against a run-time value stop the compiler
 # from vectorising a loop over the candidates (docs/performance.md), so the fixed bounds are
 # constants; float32 constants keep float32 arithmetic float32.

@@ -26,6 +26,7 @@ from functools import cached_property
 import numpy as np
 
 from planner_service.planning.equal_step import BoolArray, EqualStepFrame, FloatArray
+from swarm_common.zones import Airspace
 
 TIER_NAMES = ("reach+missile", "separation", "escape", "threat+area", "turn+segment")
 """Constraint tiers, most severe first (Deb's rule applied tier by tier), in the order of what
@@ -101,6 +102,11 @@ class HorizonProblem:
     # (N,) the subproblem of each UAV, 0 .. G-1, when independent subproblems are searched
     # together (``decompose``: the cost keeps a cost and tiers per subproblem). None: one.
     group_of: np.ndarray | None = None
+    # The airspaces the planned UAVs are held to (no-fly zones, fences; each distinct one once)
+    # and (N, A) which of them holds which UAV (``terms.zone_term``); none: no zone constraint.
+    airspaces: tuple[Airspace, ...] = ()
+    airspace_mask: BoolArray | None = None
+    zone_margin_km: float = 0.1  # planned clearance from the zones' edges
     # What the cost derives from the rest on first use (its packed model): one cycle's data.
     cache: dict[str, object] = field(default_factory=dict, compare=False, repr=False)
 
@@ -111,6 +117,13 @@ class HorizonProblem:
     @property
     def group(self) -> np.ndarray:
         return np.zeros(self.n_uavs, dtype=int) if self.group_of is None else self.group_of
+
+    @property
+    def held(self) -> BoolArray:
+        """(N, A): airspace a holds planned UAV v."""
+        if self.airspace_mask is None:
+            return np.ones((self.n_uavs, len(self.airspaces)), dtype=bool)
+        return self.airspace_mask
 
     @property
     def dimension(self) -> int:

@@ -60,6 +60,7 @@ from planner_service.planning.problem import (
 )
 from planner_service.planning.snapshot import EnemyState, OwnState, Snapshot
 from swarm_common.scenario import PlannerParams, Rules, default_turn_rate_dps
+from swarm_common.zones import Airspace
 
 FIXED_TRACK_KM = 20.0
 """How far ahead an aircraft we do not plan for is assumed to fly straight on."""
@@ -188,6 +189,7 @@ def build_problem(
     target = np.array(aims)
     frame = EqualStepFrame.build(origin, target, params.waypoints, rules.min_segment_km)
     others = [u for u in snapshot.own if u not in planned]
+    airspaces, held = _airspaces(planned)
     return HorizonProblem(
         frame=frame,
         heading_rad=np.array([u.heading_rad for u in planned]),
@@ -211,7 +213,24 @@ def build_problem(
         strike_target=np.array(
             [_strike_target(u, snapshot, rules, u.id in holding) for u in planned]
         ),
+        airspaces=airspaces,
+        airspace_mask=held,
+        zone_margin_km=params.zone_margin_km,
     )
+
+
+def _airspaces(planned: list[OwnState]) -> tuple[tuple[Airspace, ...], np.ndarray]:
+    """The distinct airspaces that hold the planned UAVs (``OwnState.airspaces``: the
+    scenario's no-fly zones, each vehicle's fence) and which holds which: one copy of the
+    scenario's zones serves every UAV."""
+    distinct = list(dict.fromkeys(a for u in planned for a in u.airspaces if a))
+    index = {a: i for i, a in enumerate(distinct)}
+    mask = np.zeros((len(planned), len(distinct)), dtype=bool)
+    for v, u in enumerate(planned):
+        for a in u.airspaces:
+            if a:
+                mask[v, index[a]] = True
+    return tuple(distinct), mask
 
 
 def _holds(uav: OwnState, snapshot: Snapshot, rules: Rules, hold: bool = False) -> bool:

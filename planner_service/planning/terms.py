@@ -29,6 +29,7 @@ import numpy as np
 from planner_service.planning.equal_step import FloatArray
 from planner_service.planning.flight import (
     BIG,
+    HALF,
     K_HALF_WIDTH,
     K_HORIZON,
     K_MAX_YAW,
@@ -40,6 +41,7 @@ from planner_service.planning.flight import (
     K_W_SEPARATION,
     K_W_THREAT,
     K_W_YAW,
+    K_ZONE_MARGIN,
     ONE,
     TINY,
     TWO,
@@ -76,6 +78,7 @@ ROW_NAMES = (
     "keepout",
     "threat",
     "boundary",
+    "zone",
     "yaw",
     "segment",
     # margins
@@ -85,6 +88,7 @@ ROW_NAMES = (
     "min_segment_km",
     "max_coordinate_km",
     "max_sweep_rad",
+    "min_zone_km",
 )
 ROW = {name: i for i, name in enumerate(ROW_NAMES)}
 R_COST, R_TIER = ROW["cost"], ROW["tier0"]
@@ -97,6 +101,7 @@ R_YAW, R_SEGMENT = ROW["yaw"], ROW["segment"]
 R_MIN_THREAT, R_MIN_SEPARATION = ROW["min_threat_km"], ROW["min_separation_km"]
 R_MAX_YAW, R_MIN_SEGMENT = ROW["max_yaw_rad"], ROW["min_segment_km"]
 R_MAX_COORDINATE, R_MAX_SWEEP = ROW["max_coordinate_km"], ROW["max_sweep_rad"]
+R_ZONE, R_MIN_ZONE = ROW["zone"], ROW["min_zone_km"]
 N_ROWS = len(ROW_NAMES)
 
 # Disc rows of ``disc`` (N_DISC_ROWS, K', N): each UAV's own discs (``problem.DiscLists``).
@@ -106,6 +111,18 @@ N_DISC_ROWS = 7
 L_CX, L_CY, L_WX, L_WY, L_T0, L_T1 = range(6)
 N_LINE = 6
 FOUR = TWO * TWO
+# Zone rows of ``zones`` (N_ZONE_ROWS, Z) (``cost.pack_zones``): kind (Z_CIRCLE, Z_POLYGON),
+# inclusion (1) or exclusion (0), its airspace, a circle's centre and radius, a polygon's edges
+# ``edges[:, first : first + count]`` (rows E_X0, E_Y0, E_X1, E_Y1).
+# Z_XLO .. Z_YHI: its bounding box (the broad phase of ``zone_term``).
+Z_KIND, Z_INCLUSION, Z_AIRSPACE, Z_X, Z_Y, Z_RADIUS, Z_FIRST, Z_COUNT = range(8)
+Z_XLO, Z_XHI, Z_YLO, Z_YHI = range(8, 12)
+N_ZONE_ROWS = 12
+ZONE_NEAR_KM = ONE
+"""``min_zone_km`` is exact below this (beyond the margin and pads); an exclusion zone whose box is
+further than that from every candidate's piece is skipped for that piece (its violation is 0)."""
+Z_CIRCLE, Z_POLYGON = 0, 1
+E_X0, E_Y0, E_X1, E_Y1 = range(4)
 
 
 @dataclass(frozen=True)
@@ -124,13 +141,14 @@ CONSTRAINTS = (
     Constraint("keepout", TIER_SEPARATION, R_KEEPOUT, "inside a loitering aircraft's circle"),
     Constraint("threat", TIER_THREAT, R_THREAT, "inside a threat radius (eq. 5)"),
     Constraint("boundary", TIER_THREAT, R_BOUNDARY, "outside the mission area (eq. 3)"),
+    Constraint("zone", TIER_THREAT, R_ZONE, "inside a no-fly zone / outside the inclusion zones"),
     Constraint("yaw", TIER_TURN, R_YAW, "turn above the yaw limit (eq. 1)"),
     Constraint("segment", TIER_TURN, R_SEGMENT, "segment below S_min (eq. 2)"),
 )
 COST_ROWS = np.array([R_YAW_COST, R_LENGTH_COST, R_THREAT_COST, R_SEPARATION_COST])
 CONSTRAINT_ROWS = np.array([c.row for c in CONSTRAINTS])
 CONSTRAINT_TIERS = np.array([c.tier for c in CONSTRAINTS])
-MIN_ROWS = np.array([R_MIN_THREAT, R_MIN_SEPARATION, R_MIN_SEGMENT])
+MIN_ROWS = np.array([R_MIN_THREAT, R_MIN_SEPARATION, R_MIN_SEGMENT, R_MIN_ZONE])
 
 
 # -- P_1 reachable (the flown model's own precondition) ------------------------------------
@@ -507,6 +525,252 @@ def boundary_term(
                     ax, ay = abs(vx[at, v, c]) + pad, abs(vy[at, v, c]) + pad
                     rows[R_BOUNDARY, g, c] += max(ax - half, ZERO) + max(ay - half, ZERO)
                     rows[R_MAX_COORDINATE, g, c] = max(rows[R_MAX_COORDINATE, g, c], ax, ay)
+
+
+# -- no-fly zones (issue 12): exclusions and inclusions, on the clearance pieces ----------------
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _to_segment(px: float, py: float, x0: float, y0: float, ex: float, ey: float) -> float:
+    """Distance from p to the segment from (x0, y0) along (ex, ey) (clamped foot point)."""
+    ll = max(ex * ex + ey * ey, TINY)
+    u = min(max(((px - x0) * ex + (py - y0) * ey) / ll, ZERO), ONE)
+    dx, dy = px - x0 - u * ex, py - y0 - u * ey
+    return np.sqrt(dx * dx + dy * dy)
+
+
+@numba.njit(cache=True, error_model="numpy")
+def zone_term(
+    vx: FloatArray,
+    vy: FloatArray,
+    dur: FloatArray,
+    t0: FloatArray,
+    pad: FloatArray,
+    judged: FloatArray,
+    zones: FloatArray,  # (N_ZONE_ROWS, Z)
+    edges: FloatArray,  # (4, E): every polygon's edges
+    applies: FloatArray,  # (A, N): 1 where airspace a holds UAV v
+    k: FloatArray,
+    group: np.ndarray,
+    rows: FloatArray,
+) -> None:
+    """No-fly zones (``swarm_common.zones``, the MAVLink fence's semantics): a UAV must stay
+    outside every exclusion zone and, in an airspace with inclusion zones, inside one of them,
+    for each airspace that holds it. Judged like the discs: on the clearance pieces (the turn
+    onto the plan as chords, each with its pad p for the arc's bulge), each piece cut at the
+    UAV's judged time (the strike), with the planned clearance μ = ``zone_margin_km``. Per piece
+    AB and zone Z, with sd the signed distance to Z's boundary (negative inside):
+
+    - exclusion: δ = min_{q ∈ AB} sd(q) when AB stays outside Z (for a polygon, the closest
+      approach of AB to Z's edges), and -max(depth(A), depth(B), depth(M)) once AB enters Z,
+      depth = -sd where inside, 0 elsewhere, M the middle of the stretch of AB inside Z (between
+      the first and last edge crossings, or AB's ends inside Z: exact for a convex polygon, a
+      lower bound of the deepest point for a non-convex one); violation max(μ + p - δ, 0);
+    - inclusion: ε = max_{q ∈ AB} sd(q) when AB does not cross Z's boundary (inside: minus the
+      closest approach to the edges; outside: the further end), max(sd(A), sd(B), sd(M), 0) when
+      it does (M the middle of the stretch outside); violation max(ε + μ + p, 0), the least
+      over the airspace's inclusions.
+    A circle's are exact: δ = |c - foot| - r, ε = max(|A - c|, |B - c|) - r. Every measure is
+    continuous in the path (it is 0 where AB touches the boundary, from either side), so the
+    optimiser can descend it, and zero exactly when the piece keeps μ + p clear. Polygons may be
+    non-convex: AB is tested against every edge (a crossing between its ends counts), and
+    inside by the even-odd rule.
+
+    Tier: with the area's boundary (``TIER_THREAT``): a fixed region of airspace the vehicle
+    must not enter, like the edge of the area; breaking it loses no aircraft (unlike a missile
+    range or a d_min), so it is traded below those, and above the turn limits the vehicle
+    absorbs. ``min_zone_km``: the least clearance μ-free (sd or -ε, less the pad), exact when
+    under ZONE_NEAR_KM + μ + p; an airspace without zones costs nothing (no loop runs)."""
+    n_pieces, n_uavs, n = dur.shape
+    n_zones, n_air = zones.shape[1], applies.shape[0]
+    if n_zones == 0:
+        return
+    margin = k[K_ZONE_MARGIN]
+    dt = dur.dtype
+    ax = np.empty((n_pieces, n), dtype=dt)
+    ay = np.empty((n_pieces, n), dtype=dt)
+    bx = np.empty((n_pieces, n), dtype=dt)
+    by = np.empty((n_pieces, n), dtype=dt)
+    judge = np.empty((n_pieces, n), dtype=dt)  # 1: the piece is judged (flown before the strike)
+    box = np.empty((4, n_pieces), dtype=dt)  # each piece's box over the candidates, padded
+    live = np.empty(n_pieces, dtype=np.bool_)
+    best = np.empty((n_pieces, n), dtype=dt)  # inclusions: the least violation over them
+    clear = np.empty((n_pieces, n), dtype=dt)  # and the largest clearance
+    sd = np.empty(n, dtype=dt)
+    work = np.empty((10, n), dtype=dt)
+    for v in range(n_uavs):
+        g = group[v]
+        held = False
+        for a in range(n_air):
+            held = held or applies[a, v] > ZERO
+        if not held:
+            continue
+        for i in range(n_pieces):
+            on_arc = clearance_piece(i, n_pieces)[1]
+            live[i] = not on_arc or flown_by_any(dur, i, v)
+            for c in range(n):
+                t, d_t = t0[i, v, c], dur[i, v, c]
+                f = min(max((judged[v, c] - t) / max(d_t, TINY), ZERO), ONE)
+                x0, y0 = vx[i, v, c], vy[i, v, c]
+                ax[i, c], ay[i, c] = x0, y0
+                bx[i, c] = x0 + f * (vx[i + 1, v, c] - x0)
+                by[i, c] = y0 + f * (vy[i + 1, v, c] - y0)
+                judge[i, c] = ONE if t < judged[v, c] and (not on_arc or d_t > ZERO) else ZERO
+            lo_x, hi_x, lo_y, hi_y, grow = BIG, -BIG, BIG, -BIG, ZERO
+            for c in range(n):
+                lo_x = min(lo_x, min(ax[i, c], bx[i, c]))
+                hi_x = max(hi_x, max(ax[i, c], bx[i, c]))
+                lo_y = min(lo_y, min(ay[i, c], by[i, c]))
+                hi_y = max(hi_y, max(ay[i, c], by[i, c]))
+                grow = max(grow, pad[i, v, c])
+            grow = grow + margin + ZONE_NEAR_KM
+            box[0, i], box[1, i], box[2, i], box[3, i] = lo_x - grow, hi_x + grow, lo_y - grow, \
+                hi_y + grow
+        for a in range(n_air):
+            if applies[a, v] <= ZERO:
+                continue
+            inclusions = False
+            for z in range(n_zones):
+                inclusions = inclusions or (
+                    int(zones[Z_AIRSPACE, z]) == a and zones[Z_INCLUSION, z] > ZERO
+                )
+            if inclusions:
+                best[:] = BIG
+                clear[:] = -BIG
+            for z in range(n_zones):
+                if int(zones[Z_AIRSPACE, z]) != a:
+                    continue
+                inclusion = zones[Z_INCLUSION, z] > ZERO
+                for i in range(n_pieces):
+                    if not live[i]:
+                        continue
+                    if not inclusion and (
+                        zones[Z_XLO, z] > box[1, i] or zones[Z_XHI, z] < box[0, i]
+                        or zones[Z_YLO, z] > box[3, i] or zones[Z_YHI, z] < box[2, i]
+                    ):  # fmt: skip
+                        continue  # no candidate's piece comes near: nothing to add
+                    if zones[Z_KIND, z] == Z_CIRCLE:
+                        x0, y0, r = zones[Z_X, z], zones[Z_Y, z], zones[Z_RADIUS, z]
+                        _circle_measure(ax[i], ay[i], bx[i], by[i], x0, y0, r, inclusion, sd)
+                    else:
+                        first, count = int(zones[Z_FIRST, z]), int(zones[Z_COUNT, z])
+                        _polygon_measure(ax[i], ay[i], bx[i], by[i], edges, first, count,
+                                         inclusion, sd, work)  # fmt: skip
+                    if inclusion:
+                        for c in range(n):
+                            p = pad[i, v, c]
+                            best[i, c] = min(best[i, c], max(sd[c] + margin + p, ZERO))
+                            clear[i, c] = max(clear[i, c], -sd[c] - p)
+                        continue
+                    for c in range(n):
+                        p = pad[i, v, c]
+                        on = judge[i, c] > ZERO
+                        rows[R_ZONE, g, c] += max(margin + p - sd[c], ZERO) if on else ZERO
+                        gap = sd[c] - p if on else BIG
+                        rows[R_MIN_ZONE, g, c] = min(rows[R_MIN_ZONE, g, c], gap)
+            if not inclusions:
+                continue
+            for i in range(n_pieces):
+                if not live[i]:
+                    continue
+                for c in range(n):
+                    on = judge[i, c] > ZERO
+                    rows[R_ZONE, g, c] += best[i, c] if on else ZERO
+                    gap = clear[i, c] if on else BIG
+                    rows[R_MIN_ZONE, g, c] = min(rows[R_MIN_ZONE, g, c], gap)
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _circle_measure(ax: FloatArray, ay: FloatArray, bx: FloatArray, by: FloatArray, x0: float,
+                    y0: float, radius: float, inclusion: bool, sd: FloatArray) -> None:  # fmt: skip
+    """``zone_term``'s δ (exclusion) or ε (inclusion) of each candidate's piece AB."""
+    for c in range(sd.shape[0]):
+        if inclusion:
+            da = np.sqrt((ax[c] - x0) ** 2 + (ay[c] - y0) ** 2)
+            db = np.sqrt((bx[c] - x0) ** 2 + (by[c] - y0) ** 2)
+            sd[c] = max(da, db) - radius
+        else:
+            sd[c] = _to_segment(x0, y0, ax[c], ay[c], bx[c] - ax[c], by[c] - ay[c]) - radius
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _polygon_measure(
+    ax: FloatArray, ay: FloatArray, bx: FloatArray, by: FloatArray, edges: FloatArray,
+    first: int, count: int, inclusion: bool, sd: FloatArray, work: FloatArray,
+) -> None:  # fmt: skip
+    """``zone_term``'s δ (exclusion) or ε (inclusion) of each candidate's piece AB against one
+    polygon: a pass over the edges for AB's closest approach to them, A's and B's distances and
+    insideness (even-odd), and where AB crosses edges (the first and last crossing, s along AB);
+    then one for M, the middle of the stretch inside (exclusion) or outside (inclusion)."""
+    n = sd.shape[0]
+    d_seg, d_a, d_b, in_a, in_b, s_lo, s_hi = work[0], work[1], work[2], work[3], work[4], \
+        work[5], work[6]
+    d_m, in_m, crossed = work[7], work[8], work[9]
+    for c in range(n):
+        d_seg[c], d_a[c], d_b[c], d_m[c] = BIG, BIG, BIG, BIG
+        in_a[c], in_b[c], in_m[c], crossed[c] = ZERO, ZERO, ZERO, ZERO
+        s_lo[c], s_hi[c] = BIG, -BIG
+    for e in range(first, first + count):
+        x0, y0, x1, y1 = edges[E_X0, e], edges[E_Y0, e], edges[E_X1, e], edges[E_Y1, e]
+        ex, ey = x1 - x0, y1 - y0
+        ey_safe = ey if ey != ZERO else ONE
+        for c in range(n):
+            px, py = ax[c], ay[c]
+            dx, dy = bx[c] - px, by[c] - py
+            da = _to_segment(px, py, x0, y0, ex, ey)
+            db = _to_segment(bx[c], by[c], x0, y0, ex, ey)
+            dp0 = _to_segment(x0, y0, px, py, dx, dy)
+            dp1 = _to_segment(x1, y1, px, py, dx, dy)
+            denom = dx * ey - dy * ex
+            inv = ONE / denom if abs(denom) > TINY else ZERO
+            wx, wy = x0 - px, y0 - py
+            s = (wx * ey - wy * ex) * inv
+            t = (wx * dy - wy * dx) * inv
+            hit = abs(denom) > TINY and s >= ZERO and s <= ONE and t >= ZERO and t <= ONE
+            near = min(min(da, db), min(dp0, dp1))
+            d_seg[c] = min(d_seg[c], ZERO if hit else near)
+            d_a[c] = min(d_a[c], da)
+            d_b[c] = min(d_b[c], db)
+            s_lo[c] = min(s_lo[c], s if hit else BIG)
+            s_hi[c] = max(s_hi[c], s if hit else -BIG)
+            crossed[c] = ONE if hit else crossed[c]
+            # even-odd: does the ray from A (B) toward +x cross this edge?
+            ray_a = (y0 > py) != (y1 > py) and px < x0 + (py - y0) * ex / ey_safe
+            ray_b = (y0 > by[c]) != (y1 > by[c]) and bx[c] < x0 + (by[c] - y0) * ex / ey_safe
+            in_a[c] = ONE - in_a[c] if ray_a else in_a[c]
+            in_b[c] = ONE - in_b[c] if ray_b else in_b[c]
+    # M: the middle of the stretch inside (exclusion) or outside (inclusion); the ends count as
+    # crossings when they lie in that stretch.
+    mx, my = work[5], work[6]  # s_lo, s_hi are used up here: M goes in their place
+    for c in range(n):
+        a_in, b_in = in_a[c] > HALF, in_b[c] > HALF
+        a_end = a_in != inclusion  # A is in the stretch
+        b_end = b_in != inclusion
+        lo = ZERO if a_end else s_lo[c]
+        hi = ONE if b_end else s_hi[c]
+        s = min(max(HALF * (lo + hi), ZERO), ONE)
+        mx[c] = ax[c] + s * (bx[c] - ax[c])
+        my[c] = ay[c] + s * (by[c] - ay[c])
+    for e in range(first, first + count):
+        x0, y0, x1, y1 = edges[E_X0, e], edges[E_Y0, e], edges[E_X1, e], edges[E_Y1, e]
+        ex, ey = x1 - x0, y1 - y0
+        ey_safe = ey if ey != ZERO else ONE
+        for c in range(n):
+            d_m[c] = min(d_m[c], _to_segment(mx[c], my[c], x0, y0, ex, ey))
+            ray = (y0 > my[c]) != (y1 > my[c]) and mx[c] < x0 + (my[c] - y0) * ex / ey_safe
+            in_m[c] = ONE - in_m[c] if ray else in_m[c]
+    for c in range(n):
+        a_in, b_in, m_in = in_a[c] > HALF, in_b[c] > HALF, in_m[c] > HALF
+        cross = crossed[c] > ZERO
+        if inclusion:
+            sa = -d_a[c] if a_in else d_a[c]
+            sb = -d_b[c] if b_in else d_b[c]
+            sm = -d_m[c] if m_in else d_m[c]
+            across = max(max(sa, sb), max(sm, ZERO))
+            whole = -d_seg[c] if a_in else max(d_a[c], d_b[c])
+            sd[c] = across if cross else whole
+        else:
+            depth = max(d_a[c] if a_in else ZERO, d_b[c] if b_in else ZERO)
+            depth = max(depth, d_m[c] if m_in else ZERO)
+            sd[c] = -depth if cross or a_in else d_seg[c]
 
 
 @numba.njit(cache=True, error_model="numpy")

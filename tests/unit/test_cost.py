@@ -25,6 +25,7 @@ from planner_service.planning.problem import (
     HorizonProblem,
     Limits,
 )
+from swarm_common.zones import Airspace, CircleZone, PolygonZone
 
 R_TURN = 0.2 / math.radians(12.0)  # 955 m: 200 m/s at 12 deg/s
 LIMITS = Limits(
@@ -143,6 +144,7 @@ def test_a_waypoint_behind_within_two_turn_radii_cannot_be_reached():
         ("separation", "separation", TIER_SEPARATION),
         ("keepout", "keepout", TIER_SEPARATION),
         ("boundary", "boundary", TIER_THREAT),
+        ("zone", "zone", TIER_THREAT),
     ],
 )
 def test_each_constraint_alone_makes_a_plan_infeasible(case, constraint, tier):
@@ -169,11 +171,80 @@ def test_each_constraint_alone_makes_a_plan_infeasible(case, constraint, tier):
         offsets[0] = [-1.5, -1.5, -1.5, -1.5]  # all four waypoints at x = 10.5
         kwargs["limits"] = Limits(math.radians(90), 0.5, 1.0, 10.0, R_TURN)
         kwargs["lookahead_s"] = 1.0
+    elif case == "zone":
+        kwargs["airspaces"] = (Airspace((PolygonZone(((4.0, -0.5), (6.0, -0.5), (5.0, 0.5))),)),)
     b = breakdown(problem(origins, targets, **kwargs), offsets)
     assert not b.feasible
     assert b.violations[constraint] > 0
     assert all(v == 0 for k, v in b.violations.items() if k != constraint), b.violations
     assert b.tiers[tier] > 0 and sum(b.tiers) == pytest.approx(b.tiers[tier])
+
+
+# --- no-fly zones (issue 12) -------------------------------------------------------------------
+
+# A non-convex exclusion polygon (a V whose notch opens toward the UAV) across the direct line
+# from (0, 0) to (10, 0): no vertex lies on the line's far side of the notch, only edges cross.
+NOTCH = PolygonZone(((4.0, -2.0), (6.0, -2.0), (6.0, 2.0), (4.0, 2.0), (5.0, 0.3)))
+
+
+@pytest.mark.parametrize(
+    "zone",
+    [NOTCH, CircleZone(5.0, 0.0, 1.5),
+     PolygonZone(((4.0, -3.0), (4.1, -3.0), (4.1, 3.0), (4.0, 3.0)))],  # a wall, no vertex near
+)
+def test_a_plan_through_a_zone_is_infeasible_and_one_around_it_is_not(zone):
+    p = problem([[0.0, 0.0]], [[10.0, 0.0]], airspaces=(Airspace((zone,)),), lookahead_s=1.0,
+                limits=Limits(math.radians(60), 0.5, 1.0, 10.0, R_TURN))  # fmt: skip
+    through = breakdown(p, np.zeros((1, 4)))
+    assert through.violations["zone"] > 0 and through.worst is not None
+    assert through.worst[0] == "zone" and through.tiers[TIER_THREAT] > 0
+    assert through.min_zone_km < 0
+    around = breakdown(p, np.array([[2.0, 4.0, 4.0, 2.0]]))
+    assert around.violations["zone"] == 0, around.violations
+    assert around.min_zone_km > p.zone_margin_km
+    # graded: half way out is less violated than straight through
+    half = breakdown(p, np.array([[1.0, 2.0, 2.0, 1.0]]))
+    assert 0 < half.violations["zone"] < through.violations["zone"] or half.violations["zone"] == 0
+
+
+def test_an_inclusion_zone_holds_the_path_inside():
+    # Allowed: the disc of radius 6 km about (5, 0); a path bulging 4 km north leaves it there.
+    inside = Airspace((CircleZone(5.0, 0.0, 6.0, inclusion=True),))
+    p = problem([[0.0, 0.0]], [[10.0, 0.0]], airspaces=(inside,), lookahead_s=1.0,
+                limits=Limits(math.radians(60), 0.5, 1.0, 10.0, R_TURN))  # fmt: skip
+    assert breakdown(p, np.zeros((1, 4))).violations["zone"] == 0
+    out = breakdown(p, np.array([[2.0, 6.0, 6.0, 2.0]]))
+    assert out.violations["zone"] > 0 and out.min_zone_km < 0
+    # A UAV no airspace holds is not constrained by it.
+    free = problem([[0.0, 0.0]], [[10.0, 0.0]], airspaces=(inside,), lookahead_s=1.0,
+                   airspace_mask=np.zeros((1, 1), bool),
+                   limits=Limits(math.radians(60), 0.5, 1.0, 10.0, R_TURN))  # fmt: skip
+    assert breakdown(free, np.array([[2.0, 6.0, 6.0, 2.0]])).violations["zone"] == 0
+
+
+def test_a_feasible_zone_plan_keeps_the_sampled_flight_out():
+    # Random headings and plans: wherever the term says 0, the flight sampled every 0.05 s
+    # (arcs as flown, not as chords) stays out of the exclusions and inside the inclusions.
+    rng = np.random.default_rng(7)
+    from swarm_common.zones import clearance_km
+
+    air = ZONES[0]
+    checked = 0
+    for _ in range(40):
+        heading = rng.uniform(-math.pi, math.pi, 1)
+        p = problem([[-9.0, -2.0]], [[8.0, 3.0]], headings=heading, airspaces=(air,),
+                    lookahead_s=60.0)  # fmt: skip
+        offsets = rng.uniform(-5, 5, size=(1, 4))
+        b = breakdown(p, offsets)
+        flight = flown_paths(offsets, *_packed(p))[0]
+        worst = min(clearance_km(air, *flight.position_at(float(t)))
+                    for t in np.arange(0.0, 60.0, 0.05))  # fmt: skip
+        if b.violations["zone"] == 0:
+            checked += 1
+            assert worst >= p.zone_margin_km - 1e-6
+        if worst < 0:
+            assert b.violations["zone"] > 0
+    assert checked >= 3
 
 
 def test_time_sync_sees_a_crossing_that_same_index_misses():
@@ -374,10 +445,11 @@ def reference(p: HorizonProblem, offsets: np.ndarray) -> dict[str, float]:
     m = p.frame.m
     out = dict.fromkeys(
         ["yaw_cost", "length_cost", "threat_cost", "separation_cost", "reach", "missile",
-         "separation", "keepout", "threat", "boundary", "yaw", "segment"], 0.0,
+         "separation", "keepout", "threat", "boundary", "yaw", "segment", "zone"], 0.0,
     )  # fmt: skip
     out.update(min_threat_km=math.inf, min_separation_km=math.inf, max_yaw_rad=0.0,
-               min_segment_km=math.inf, max_coordinate_km=0.0, max_sweep_rad=0.0)  # fmt: skip
+               min_segment_km=math.inf, max_coordinate_km=0.0, max_sweep_rad=0.0,
+               min_zone_km=math.inf)  # fmt: skip
     flights = []
     for v in range(p.n_uavs):
         heading = float(p.heading_rad[v])
@@ -421,6 +493,14 @@ def reference(p: HorizonProblem, offsets: np.ndarray) -> dict[str, float]:
             return pads[piece]
 
         flights.append((c_verts, c_durs, c_t0, pad_of))
+        # the no-fly zones of every airspace that holds the UAV, on the clearance pieces
+        pieces = [(c_verts[i], c_verts[i + 1], c_pads[i]) for i in range(len(c_durs))
+                  if not (c_legs[i] >= 0 and c_durs[i] <= 0.0)]  # fmt: skip
+        for a, airspace in enumerate(p.airspaces):
+            if p.held[v, a]:
+                excess, clear = _zone_reference(airspace, pieces, p.zone_margin_km)
+                out["zone"] += excess
+                out["min_zone_km"] = min(out["min_zone_km"], clear)
         # eq. 1, 10 on the plan's polyline: chord P_i-1 P_i to chord P_i P_i+1
         for i in range(1, int(used[v]) + 1):
             incoming = math.atan2(*(pts[v, i] - pts[v, i - 1])[::-1])
@@ -521,6 +601,90 @@ def reference(p: HorizonProblem, offsets: np.ndarray) -> dict[str, float]:
     return out
 
 
+def _winding(ring, q) -> bool:
+    """Inside by the winding number (the kernel uses the even-odd rule)."""
+    total = 0.0
+    for i in range(len(ring)):
+        a, b = np.subtract(ring[i], q), np.subtract(ring[(i + 1) % len(ring)], q)
+        total += math.atan2(a[0] * b[1] - a[1] * b[0], float(a @ b))
+    return abs(total) > math.pi
+
+
+def _to_edge(q, a, b) -> float:
+    a, b, q = np.asarray(a), np.asarray(b), np.asarray(q)
+    ab = b - a
+    u = 0.0 if ab @ ab == 0 else min(max(float((q - a) @ ab / (ab @ ab)), 0.0), 1.0)
+    return float(np.hypot(*(q - a - u * ab)))
+
+
+def _zone_reference(airspace, pieces, margin) -> tuple[float, float]:
+    """``terms.zone_term``'s docstring by plain loops, for one airspace and one UAV's pieces
+    (A, B, pad): the violation summed and the least clearance (within ZONE_NEAR_KM)."""
+    total, least = 0.0, math.inf
+    inclusions = [z for z in airspace.zones if z.inclusion]
+    for a, b, pad in pieces:
+        a, b = np.asarray(a, float), np.asarray(b, float)
+        best, clear = math.inf, -math.inf
+        for z in airspace.zones:
+            measure = _circle_ref(z, a, b) if isinstance(z, CircleZone) else _polygon_ref(z, a, b)
+            if z.inclusion:
+                best = min(best, max(measure + margin + pad, 0.0))
+                clear = max(clear, -measure - pad)
+            else:
+                total += max(margin + pad - measure, 0.0)
+                least = min(least, measure - pad)
+        if inclusions:
+            total += best
+            least = min(least, clear)
+    return total, least
+
+
+def _circle_ref(z, a, b) -> float:
+    c = np.array([z.x_km, z.y_km])
+    if z.inclusion:
+        return max(float(np.hypot(*(a - c))), float(np.hypot(*(b - c)))) - z.radius_km
+    return _to_edge(c, a, b) - z.radius_km
+
+
+def _polygon_ref(z, a, b) -> float:
+    ring = [np.asarray(q, float) for q in z.vertices_km]
+    edges = [(ring[i], ring[(i + 1) % len(ring)]) for i in range(len(ring))]
+    crossings = []
+    for p0, p1 in edges:
+        m = np.column_stack([b - a, p0 - p1])
+        if abs(np.linalg.det(m)) > 1e-9:
+            s, t = np.linalg.solve(m, p0 - a)
+            if 0.0 <= s <= 1.0 and 0.0 <= t <= 1.0:
+                crossings.append(float(s))
+
+    def boundary(q) -> float:
+        return min(_to_edge(q, p0, p1) for p0, p1 in edges)
+
+    def signed(q) -> float:
+        return -boundary(q) if _winding(ring, q) else boundary(q)
+
+    a_in, b_in = _winding(ring, a), _winding(ring, b)
+    if crossings:
+        near = 0.0
+    else:
+        near = min(min(_to_edge(a, p0, p1), _to_edge(b, p0, p1), _to_edge(p0, a, b),
+                       _to_edge(p1, a, b)) for p0, p1 in edges)  # fmt: skip
+    # M: the middle of the stretch inside (exclusion) or outside (inclusion)
+    a_end, b_end = a_in != z.inclusion, b_in != z.inclusion
+    lo = 0.0 if a_end else min(crossings, default=math.inf)
+    hi = 1.0 if b_end else max(crossings, default=-math.inf)
+    s = min(max(0.5 * (lo + hi), 0.0), 1.0) if math.isfinite(lo + hi) else (
+        0.0 if lo == math.inf and hi == -math.inf else (1.0 if lo + hi > 0 else 0.0))
+    mid = a + s * (b - a)
+    if z.inclusion:
+        if crossings:
+            return max(signed(a), signed(b), signed(mid), 0.0)
+        return -near if a_in else max(boundary(a), boundary(b))
+    if not crossings and not a_in:
+        return near
+    return -max([0.0, *(boundary(q) for q in (a, b, mid) if _winding(ring, q))])
+
+
 def _window(va, da, ta, i, vb, db, tb, j, lo, hi) -> float:
     """Closest approach of piece i of a and piece j of b over [lo, hi], by dense sampling of
     the relative motion's closed form: a straight line, so its distance is convex in t."""
@@ -558,6 +722,23 @@ def _fixed_pieces(track: FixedTrack, speed: float, horizon: float):
     return verts, durs, np.concatenate([[0.0], np.cumsum(durs)[:-1]])
 
 
+ZONES = (
+    Airspace((
+        CircleZone(-2.0, -6.0, 1.5),
+        PolygonZone(((1.0, -1.0), (3.0, -1.5), (3.5, 1.0), (1.5, 1.5))),  # convex
+        # non-convex: a U open to the north
+        PolygonZone(((-6.0, 0.0), (-2.0, 0.0), (-2.0, 4.0), (-3.0, 4.0), (-3.0, 1.0),
+                     (-5.0, 1.0), (-5.0, 4.0), (-6.0, 4.0))),
+    )),
+    Airspace((  # inclusions: an L-shaped polygon, or a circle
+        PolygonZone(((-11.0, -11.0), (11.0, -11.0), (11.0, 0.0), (0.0, 0.0), (0.0, 11.0),
+                     (-11.0, 11.0)), inclusion=True),
+        CircleZone(4.0, 4.0, 5.0, inclusion=True),
+        CircleZone(6.0, -6.0, 1.0),
+    )),
+)  # fmt: skip
+
+
 @pytest.mark.parametrize("precision", ["float64", "float32"])
 @pytest.mark.parametrize("separation", ["time_sync", "same_index"])
 def test_every_term_equals_the_plain_loop_reference(precision, separation):
@@ -573,6 +754,8 @@ def test_every_term_equals_the_plain_loop_reference(precision, separation):
         threat_lookahead_s=1e6,
         fixed=(FixedTrack(np.linspace(-5, 5, 7), np.linspace(0, 3, 7)),
                FixedTrack(np.array([1.0]), np.array([-1.0]))),
+        airspaces=ZONES, airspace_mask=np.array([[1, 1], [1, 0], [0, 1], [1, 1]], bool),
+        zone_margin_km=0.15,
     )  # fmt: skip
     assert not p.frame.active.all() and p.pairs[0].size > 0 and p.fixed_pairs[0].size > 0
     offsets = rng.uniform(-6, 6, size=(25, 4, 4))
@@ -586,10 +769,13 @@ def test_every_term_equals_the_plain_loop_reference(precision, separation):
         want = reference(p, offsets[c])
         for name, value in want.items():
             got = rows[ROW[name], c]
-            if math.isinf(value):
+            if name == "min_zone_km":  # exact below ZONE_NEAR_KM (the broad phase)
+                assert min(got, 1.0) == pytest.approx(min(value, 1.0), **tol), (c, got, value)
+            elif math.isinf(value):
                 assert got >= 1e29, (c, name)
             else:
                 assert got == pytest.approx(value, **tol), (c, name, got, value)
+    assert (rows[ROW["zone"]] > 0).sum() >= 5  # the zones are in play
     ev = evaluate(p, offsets)
     for tier in range(4):
         members = [c.row for c in _constraints() if c.tier == tier]
