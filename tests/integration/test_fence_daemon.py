@@ -198,3 +198,82 @@ def _snapshot_of(service):  # type: ignore[no-untyped-def]
 
     own = tuple(OwnState(u.id, 0.0, 0.0, 0.0, u.target) for u in service.config.own)
     return Snapshot(0.0, own, ())
+
+
+# --- end to end: MAVProxy fences every vehicle, the daemon plans inside them ---------------------
+
+E2E_INCLUDE = PolygonZone(
+    ((-10.6, -10.6), (10.6, -10.6), (10.6, 10.6), (-10.6, 10.6)), inclusion=True
+)
+# On UAV0's line from its start (-9.8, -9.8, heading 45 deg) toward the centre: it must turn off.
+E2E_EXCLUDE = PolygonZone(((-6.3, -6.3), (-4.7, -6.3), (-4.7, -4.7), (-6.3, -4.7)))
+
+
+async def test_planned_and_flown_stay_inside_the_fence(short_dir: Path) -> None:
+    """Every vehicle holds an inclusion and an exclusion polygon loaded with MAVProxy; the
+    daemon reads them, plans, and neither the missions it uploads nor the tracks flown enter
+    the exclusion or leave the inclusion."""
+    from planner_service.demo import config_for
+    from planner_service.service import Service
+    from sim.link import OutAddress
+    from sim.profiles import PROFILES
+    from sim.runner import Sim, SimConfig
+    from swarm_common import zones
+
+    speed = 2.0
+    scenario = load_scenario(PAPER)
+    airspace = Airspace((E2E_INCLUDE, E2E_EXCLUDE))
+    path = short_dir / "fence.txt"
+    path.write_text(wpl(fence_items(airspace, scenario.origin)))
+    port, mp_port = free_udp_port(), free_udp_port()
+    config = config_for(scenario, port, short_dir / "c.sock", speed=speed, profile="px4", seed=1)
+    from dataclasses import replace
+
+    service = Service(replace(config, fence=FAST), control=False)
+    outs = (OutAddress("127.0.0.1", port), OutAddress("127.0.0.1", mp_port))
+    sim = Sim(SimConfig(scenario, outs, PROFILES["px4"], speed=speed, seed=1))
+    stop = asyncio.Event()
+    tasks: list[asyncio.Task[None]] = []
+    flown: dict[str, list[tuple[float, float]]] = {v.uav.id: [] for v in sim.vehicles}
+    planned: dict[str, set[tuple[tuple[float, float], ...]]] = {u: set() for u in flown}
+    await service.start()  # the planner processes first (seconds), then the vehicles
+    try:
+        await sim.start()
+        tasks.append(asyncio.create_task(sim.run(stop)))
+        proc = await start_mavproxy(mp_port, 1, short_dir)
+        mp = MavProxy(proc)
+        try:
+            await mp.wait_for("ARMED", 20)
+            for v in sim.vehicles:
+                await mp.command(f"set target_system {v.sysid}")
+                await mp.command(f"fence load {path}")
+                await mp.wait_for("Sent all", 20)
+        finally:
+            proc.kill()
+            await proc.wait()
+        await wait_for(lambda: all(w.state == "zones" for w in service.fences.values()), 10.0)
+        tasks.append(asyncio.create_task(service.run(stop)))
+        deadline = asyncio.get_running_loop().time() + 40.0
+        u0 = sim.vehicles[0].uav
+        while asyncio.get_running_loop().time() < deadline and u0.x_km < -3.0 and u0.alive:
+            for v in sim.vehicles:
+                flown[v.uav.id].append((v.uav.x_km, v.uav.y_km))
+                held = service.uploaders[v.uav.id].held
+                if held is not None:
+                    planned[v.uav.id].add(held.waypoints_km)
+            await asyncio.sleep(0.05)
+        assert u0.x_km >= -3.0, "UAV0 never got past the exclusion zone"
+    finally:
+        stop.set()
+        await asyncio.gather(*tasks, return_exceptions=True)
+        sim.close()
+        await service.stop()
+    assert all(planned.values()), "a vehicle was never given a mission"
+    for uid in flown:
+        for wps in planned[uid]:
+            for p in wps:
+                assert zones.allowed(airspace, *p), f"{uid}: planned waypoint {p} not allowed"
+        for p in flown[uid]:
+            assert zones.allowed(airspace, *p), f"{uid}: flew through {p}"
+    # The planner did have to turn UAV0 off its straight line through the zone.
+    assert any(abs(x - y) > 0.5 for x, y in flown["UAV0"])
