@@ -131,6 +131,7 @@ class MissionServer:
         clock: Callable[[], float],
         on_result: Callable[[MissionResult], None],
         origin: GeoOrigin | None = None,
+        on_fence: Callable[[], None] | None = None,
     ) -> None:
         self.profile = profile
         self.sysid = sysid
@@ -144,6 +145,7 @@ class MissionServer:
         self.fence: list[MissionItem] = []  # the stored fence (seq 0.., no home)
         self.fence_changes = 0  # accepted fence uploads and clears (the sim's change counter)
         self._origin = origin  # to read a fence whole before it is taken; None: no such check
+        self._on_fence = on_fence  # told after every change of the stored fence
         self._upload: Upload | None = None
         self._finished: FinishedUpload | None = None
 
@@ -358,13 +360,18 @@ class MissionServer:
                 return int(mavlink2.MAV_MISSION_ERROR)
         keep_p2 = self.profile.fence_keeps_param2
         self.fence = [it if keep_p2 else replace(it, param2=0.0) for it in up.received]
-        self.fence_changes += 1
         log.info("sysid %d: fence of %d items stored", self.sysid, len(self.fence))
+        self._fence_changed()
         return int(mavlink2.MAV_MISSION_ACCEPTED)
 
     def _clear_fence(self) -> None:
         self.fence = []
+        self._fence_changed()
+
+    def _fence_changed(self) -> None:
         self.fence_changes += 1
+        if self._on_fence is not None:
+            self._on_fence()
 
     def _current_after_upload(self, old_seq: int) -> int:
         flagged = [it.seq for it in self.items if it.current == 1]

@@ -11,7 +11,7 @@ from __future__ import annotations
 import asyncio
 import logging
 import time
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from sim.dropout import Dropout, GatedTransmit, silenced
@@ -27,6 +27,7 @@ from sim.world import TICK_S, Event, World
 from swarm_common.mavlink import Message
 from swarm_common.scenario import Scenario
 from swarm_common.signing import Signing
+from swarm_common.zones import Airspace
 
 log = logging.getLogger(__name__)
 
@@ -85,6 +86,7 @@ class Sim:
                 self._on_mission_result,
                 config.signing,
                 on_mode_change=self._on_mode_change,
+                on_fence_change=self._on_fence_change,
             )
             for uav, spec in zip(self.world.own, s.own, strict=True)
         ]
@@ -176,6 +178,17 @@ class Sim:
         log.info("t=%.1f %s %s %s", e.t, e.kind, e.id, e.detail)
         if self.truth is not None:
             self.truth.event(e.t, e.kind, e.id or None, **e.detail)
+
+    def _on_fence_change(self, uav_id: str, airspaces: tuple[Airspace, ...]) -> None:
+        """A vehicle's geofence changed: into the truth log, as the airspaces it holds the UAV
+        to (its autopilot's inclusion rule applied), so that flown tracks can be judged."""
+        zones = sum(len(a.zones) for a in airspaces)
+        log.info("t=%.1f fence %s: %d zones in %d airspaces", self.world.t, uav_id, zones,
+                 len(airspaces))  # fmt: skip
+        if self.truth is not None:
+            self.truth.event(
+                self.world.t, "fence", uav_id, airspaces=[asdict(a) for a in airspaces]
+            )
 
     def _on_mission_result(self, uav_id: str, r: MissionResult) -> None:
         kind = "mission_accepted" if r.accepted else "mission_rejected"

@@ -14,6 +14,12 @@ Every own UAV starts in its mission mode; a ``mode`` event marks each change aft
 "by_sysid":245,"by_compid":190}`` (``mode`` a swarm_common.flight_modes name, ``mission`` whether
 that mode flies the uploaded mission, ``by_*`` who asked), so that a judge can tell when each UAV
 was the operator's. ``t`` is the last tick before the change: the mode flies from the next one.
+
+A ``fence`` event marks each change of the geofence a vehicle holds (MAV_MISSION_TYPE_FENCE):
+``{"event":"fence","id":"UAV0","airspaces":[{"zones":[{"vertices_km":[[x,y],..],"inclusion":true},
+{"x_km":..,"y_km":..,"radius_km":..,"inclusion":false}]}]}``: the airspaces (swarm_common.zones)
+the fence holds the UAV to from then on, in the local frame, under its autopilot's inclusion rule
+(``Vehicle.fence_airspaces``); empty when cleared.
 """
 
 from __future__ import annotations

@@ -96,6 +96,7 @@ class Vehicle:
         on_mission_result: Callable[[str, MissionResult], None],
         signing: Signing | None = None,
         on_mode_change: Callable[[str, ModeChange], None] | None = None,
+        on_fence_change: Callable[[str, tuple[Airspace, ...]], None] | None = None,
     ) -> None:
         self.uav = uav
         self.sysid = spec.sysid
@@ -142,6 +143,9 @@ class Vehicle:
             wall_clock,
             lambda r: on_mission_result(uav.id, r),
             origin=self._origin,
+            on_fence=None
+            if on_fence_change is None
+            else lambda: on_fence_change(uav.id, self.fence_airspaces()),
         )
 
     @property

@@ -182,3 +182,20 @@ def _read(zone: CircleZone, paper: Scenario) -> CircleZone | PolygonZone:
 def _item(m: Message) -> FenceItem:
     return FenceItem(int(m.seq), int(m.command), float(m.param1), int(m.x), int(m.y),
                      int(m.frame), float(m.param2))  # fmt: skip
+
+
+async def test_fence_changes_go_to_the_truth_log(paper: Scenario, tmp_path) -> None:  # type: ignore[no-untyped-def]
+    truth = tmp_path / "t.jsonl"
+    async with running_sim(paper, "ardupilot", truth_path=truth) as (sim, gcs):
+        items = to_messages(fence_items(AIRSPACE, paper.origin))
+        assert await gcs.upload(UAV, items, mission_type=FENCE) == mavlink2.MAV_MISSION_ACCEPTED
+        held = sim.vehicles[0].fence_airspaces()
+        assert await gcs.clear(UAV, mission_type=FENCE) == mavlink2.MAV_MISSION_ACCEPTED
+    import json
+
+    events = [json.loads(line) for line in truth.read_text().splitlines()]
+    fences = [e for e in events if e.get("event") == "fence"]
+    assert [f["id"] for f in fences] == ["UAV0", "UAV0"]
+    assert fences[0]["airspaces"] == json.loads(json.dumps([dataclasses.asdict(a) for a in held]))
+    assert len(held) == 1  # one inclusion: intersection and union agree
+    assert fences[1]["airspaces"] == []
