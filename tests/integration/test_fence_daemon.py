@@ -51,13 +51,35 @@ def assert_zones_close(got: Airspace, want: Airspace, tol_km: float = 2e-4) -> N
                 assert p == pytest.approx(q, abs=tol_km)
 
 
-async def load_fence_with_mavproxy(port: int, sysid: int, path: Path, work: Path) -> None:
+async def until_ok(mp: MavProxy, command: str, ok: str, timeout: float = 30.0) -> str:
+    """Send ``command`` until MAVProxy prints ``ok``: a vehicle busy with the daemon's upload
+    answers another GCS's transfer MAV_MISSION_DENIED (one transfer at a time), and MAVProxy
+    does not retry by itself."""
+    async with asyncio.timeout(timeout):
+        while True:
+            await mp.command(command)
+            while True:
+                line = await mp.wait_for("", timeout)
+                if ok in line:
+                    return line
+                if "DENIED" in line:
+                    await asyncio.sleep(0.3)
+                    break
+
+
+async def load_fence(mp: MavProxy, path: Path) -> None:
+    await until_ok(mp, f"fence load {path}", "TYPE_FENCE: ACCEPTED")
+
+
+async def load_fence_with_mavproxy(port: int, sysid: int, path: Path, work: Path) -> str:
+    """`fence load FILE`, then `fence list`: what MAVProxy downloaded (its saved file)."""
     proc = await start_mavproxy(port, sysid, work)
     mp = MavProxy(proc)
     try:
         await mp.wait_for("ARMED", 20)
-        await mp.command(f"fence load {path}")
-        await mp.wait_for("Sent all", 20)
+        await load_fence(mp, path)
+        line = await until_ok(mp, "fence list", "Saved fence items to")
+        return Path(line.split(" to ", 1)[1].strip()).read_text()
     finally:
         proc.kill()
         await proc.wait()
@@ -75,7 +97,12 @@ async def test_mavproxy_fence_reaches_the_snapshot(short_dir: Path, profile: str
     ) as (sim, service, _):
         watch = service.fences["UAV0"]
         await wait_for(lambda: watch.state == "none", 20.0)  # the sim starts without a fence
-        await load_fence_with_mavproxy(mp_port, 1, path, short_dir)
+        listed = await load_fence_with_mavproxy(mp_port, 1, path, short_dir)
+        # MAVProxy's `fence list` reads back what it loaded (the vehicle's frame: ArduPilot's
+        # GLOBAL, PX4's GLOBAL_INT): the same commands and vertex counts, in the same order.
+        sent = [line.split("\t") for line in path.read_text().splitlines()[1:]]
+        got = [line.split("\t") for line in listed.splitlines()[1:]]
+        assert [(r[3], float(r[4])) for r in got] == [(r[3], float(r[4])) for r in sent]
         vehicle = sim.vehicles[0]
         await wait_for(lambda: bool(vehicle.missions.fence), 10.0)
         await wait_for(lambda: watch.state == "zones", 10.0)  # the next periodic read
@@ -94,8 +121,16 @@ async def test_mavproxy_fence_reaches_the_snapshot(short_dir: Path, profile: str
         assert service.fences["UAV1"].state == "none"
         u1 = next(u for u in snap.own if u.id == "UAV1")
         assert u1.airspaces == ()
-        # Never interleaved with the uploads: the mission it holds is still the daemon's.
-        assert service.uploaders["UAV0"].counters.rejected == 0
+        # The fence went beside the mission: the vehicle holds the daemon's last mission. (An
+        # upload may have been DENIED while MAVProxy's transfer ran: one transfer at a time.)
+        up = service.uploaders["UAV0"]
+
+        def holds_ours() -> bool:
+            held = up.held
+            stored = [(it.x, it.y) for it in vehicle.missions.items]
+            return held is not None and stored == [(it.x, it.y) for it in held.items]
+
+        await wait_for(holds_ours, 10.0)
 
 
 class SilentVehicle:
@@ -246,8 +281,7 @@ async def test_planned_and_flown_stay_inside_the_fence(short_dir: Path) -> None:
             await mp.wait_for("ARMED", 20)
             for v in sim.vehicles:
                 await mp.command(f"set target_system {v.sysid}")
-                await mp.command(f"fence load {path}")
-                await mp.wait_for("Sent all", 20)
+                await load_fence(mp, path)
         finally:
             proc.kill()
             await proc.wait()
