@@ -30,6 +30,7 @@ from planner_service.config import FenceConfig
 from planner_service.mavlink.mission_client import (
     MissionClient,
     MissionError,
+    MissionItemInt,
     MissionRejected,
     MissionTimeout,
 )
@@ -40,6 +41,7 @@ from swarm_common.zones import Airspace
 log = logging.getLogger(__name__)
 
 HEARD_POLL_S = 0.05
+YIELD_POLL_S = 0.02  # how often a fence read looks for a mission upload waiting
 
 UNKNOWN, NONE, ZONES = "unknown", "none", "zones"
 _COUNTER = {"timeout": "timeouts", "rejected": "rejected", "invalid": "invalid", "error": "errors"}
@@ -53,6 +55,7 @@ class FenceCounters:
     rejected: int = 0  # the vehicle answered an error ACK
     invalid: int = 0  # the fence did not parse (swarm_common.fence.FenceError)
     errors: int = 0  # any other transfer failure
+    yielded: int = 0  # reads abandoned for a mission upload waiting for the vehicle
 
 
 @dataclass
@@ -64,6 +67,10 @@ class FenceWatch:
     settings: FenceConfig
     heard: Callable[[], bool]  # the vehicle has been heard (a udpin link can answer it)
     autopilot: Callable[[], int | None]  # HEARTBEAT.autopilot, for the inclusion rule
+    # A mission upload waits for this vehicle's transfer lock: a fence read in progress gives
+    # way (a read of a vehicle that does not answer would hold the plans back for its whole
+    # timeout and retries); abandoning a download leaves nothing half done on the vehicle.
+    upload_waiting: Callable[[], bool] = lambda: False
     fence: fences.Fence | None = None  # None: never read
     read_at_unix: float | None = None
     read_at: float | None = None  # monotonic
@@ -118,7 +125,11 @@ class FenceWatch:
         """One read under the vehicle's transfer lock; True if it succeeded."""
         try:
             async with self.lock:
-                items = await self.client.download_fence()
+                items = await self._download()
+            if items is None:
+                self.counters.yielded += 1
+                self._next_in_s = self.settings.retry_min_s
+                return False
             new = fences.parse_fence(items, self.origin, self.settings.max_distance_km)
         except MissionTimeout as exc:
             return self._failed("timeout", str(exc))
@@ -130,6 +141,19 @@ class FenceWatch:
             return self._failed("error", str(exc))
         self._taken(new)
         return True
+
+    async def _download(self) -> list[MissionItemInt] | None:
+        """The fence items; None if abandoned because an upload is waiting."""
+        task = asyncio.create_task(self.client.download_fence(), name=f"fence-read-{self.uav_id}")
+        try:
+            while not task.done():
+                await asyncio.wait({task}, timeout=YIELD_POLL_S)
+                if not task.done() and self.upload_waiting():
+                    await _cancelled(task)
+                    return None
+            return task.result()
+        finally:
+            await _cancelled(task)  # this coroutine cancelled (stop): the read goes too
 
     def _taken(self, new: fences.Fence) -> None:
         c = self.counters
@@ -169,6 +193,13 @@ class FenceWatch:
             "last_error": self.last_error,
             **vars(self.counters),
         }
+
+
+async def _cancelled(task: asyncio.Task[list[MissionItemInt]]) -> None:
+    """Cancel ``task`` and wait for its end (again until it ends: see VehicleUploader.stop)."""
+    while not task.done():
+        task.cancel()
+        await asyncio.wait({task}, timeout=0.1)
 
 
 def _describe(f: fences.Fence) -> str:

@@ -192,6 +192,7 @@ class Service:
                 c.fence,
                 heard=functools.partial(self._heard, u.sysid),
                 autopilot=functools.partial(self._autopilot, u.sysid),
+                upload_waiting=functools.partial(_waiting_for_lock, self.uploaders[u.id]),
             )
             for u in c.own
         }
@@ -729,6 +730,10 @@ class Service:
                 }
             )
         return out
+
+
+def _waiting_for_lock(uploader: VehicleUploader) -> bool:
+    return uploader.waiting_for_lock
 
 
 def _asdict_or_none(stats: Any) -> dict[str, Any] | None:

@@ -94,7 +94,7 @@ def fence_lines(fences: dict[str, Any] | None) -> list[str]:
         lines.append(
             f"  {uid:<8} {f['state']}{held}, {age}, reads {f['reads']}, changes {f['changes']}, "
             f"failures {failed} (timeouts {f['timeouts']}, rejected {f['rejected']}, invalid "
-            f"{f['invalid']}){error}"
+            f"{f['invalid']}), gave way to uploads {f.get('yielded', 0)}{error}"
         )
     return lines
 

@@ -103,6 +103,7 @@ class VehicleUploader:
     # One transfer at a time with this vehicle, whatever its kind: the fence reads
     # (fence_watch.py) take the same lock, so they never interleave with an upload.
     lock: asyncio.Lock = field(default_factory=asyncio.Lock)
+    waiting_for_lock: bool = False  # an upload is ready and waits: a fence read gives way
 
     def start(self) -> None:
         self._task = asyncio.create_task(self._run(), name=f"uploader-{self.uav.id}")
@@ -168,12 +169,17 @@ class VehicleUploader:
                 self._sent = None
                 job.done.set_result(UploadOutcome(self.uav.id, "withheld", "operator's mode"))
                 continue
-            async with self.lock:
+            self.waiting_for_lock = True
+            try:
+                await self.lock.acquire()
+            finally:
+                self.waiting_for_lock = False
+            try:
                 self.busy = True
-                try:
-                    outcome = await self._upload(job)
-                finally:
-                    self.busy = False
+                outcome = await self._upload(job)
+            finally:
+                self.busy = False
+                self.lock.release()
             if not job.done.done():
                 job.done.set_result(outcome)
 

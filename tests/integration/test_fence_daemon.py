@@ -207,6 +207,41 @@ async def test_fence_read_timeout_is_counted_retried_and_shown(short_dir: Path) 
         await link.aclose()
 
 
+async def test_a_fence_read_gives_way_to_a_waiting_upload(short_dir: Path) -> None:
+    """A read of a vehicle that does not answer would hold the transfer lock for its whole
+    timeout and retries; a mission upload waiting for the lock makes it give way at once."""
+    port = free_udp_port()
+    link = Link((Endpoint("udpin", "127.0.0.1", port),), Identity())
+    await link.open()
+    vehicle = SilentVehicle(port)
+    fake = asyncio.create_task(vehicle.run())
+    timing = LinkConfig(Endpoint("udpin", "127.0.0.1", port), 1.0, 1.0, 5)  # 6 s to time out
+    client = MissionClient(link, 7, 1, timing)
+    lock = asyncio.Lock()
+    waiting = False
+    watch = FenceWatch(
+        "UAV7", client, lock, GeoOrigin(47.4, 8.5, 0.0), FenceConfig(), heard=lambda: True,
+        autopilot=lambda: 12, upload_waiting=lambda: waiting,
+    )  # fmt: skip
+    try:
+        with client:
+            await wait_for(lambda: 7 in link.systems, 5.0)
+            read = asyncio.create_task(watch.read_once())
+            await asyncio.sleep(0.3)
+            assert lock.locked() and not read.done()
+            waiting = True
+            t0 = asyncio.get_running_loop().time()
+            assert await read is False
+            assert asyncio.get_running_loop().time() - t0 < 0.5
+            assert not lock.locked() and watch.counters.yielded == 1
+            assert watch.counters.timeouts == 0 and watch.state == "unknown"
+    finally:
+        fake.cancel()
+        await asyncio.gather(fake, return_exceptions=True)
+        vehicle.sock.close()
+        await link.aclose()
+
+
 def test_unknown_fence_is_not_commanded_and_a_known_one_is_held_to(paper_config_service) -> None:  # type: ignore[no-untyped-def]
     service = paper_config_service
     snap = _snapshot_of(service)
