@@ -42,6 +42,8 @@ log = logging.getLogger(__name__)
 
 HEARD_POLL_S = 0.05
 YIELD_POLL_S = 0.02  # how often a fence read looks for a mission upload waiting
+MAX_YIELDS_IN_ROW = 3
+"""Then a read keeps the lock to its end: uploads back to back must not starve the re-reads."""
 
 UNKNOWN, NONE, ZONES = "unknown", "none", "zones"
 _COUNTER = {"timeout": "timeouts", "rejected": "rejected", "invalid": "invalid", "error": "errors"}
@@ -77,6 +79,7 @@ class FenceWatch:
     last_error: str = ""
     counters: FenceCounters = field(default_factory=FenceCounters)
     _failures_in_row: int = 0
+    _yields_in_row: int = 0
     _next_in_s: float = 0.0
     _poke: asyncio.Event = field(default_factory=asyncio.Event)
     _task: asyncio.Task[None] | None = None
@@ -128,8 +131,10 @@ class FenceWatch:
                 items = await self._download()
             if items is None:
                 self.counters.yielded += 1
+                self._yields_in_row += 1
                 self._next_in_s = self.settings.retry_min_s
                 return False
+            self._yields_in_row = 0
             new = fences.parse_fence(items, self.origin, self.settings.max_distance_km)
         except MissionTimeout as exc:
             return self._failed("timeout", str(exc))
@@ -148,7 +153,8 @@ class FenceWatch:
         try:
             while not task.done():
                 await asyncio.wait({task}, timeout=YIELD_POLL_S)
-                if not task.done() and self.upload_waiting():
+                may_yield = self._yields_in_row < MAX_YIELDS_IN_ROW
+                if not task.done() and may_yield and self.upload_waiting():
                     await _cancelled(task)
                     return None
             return task.result()
