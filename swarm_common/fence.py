@@ -26,7 +26,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Protocol
 
-from swarm_common import geo
+from swarm_common import geo, zones
 from swarm_common.scenario import GeoOrigin
 from swarm_common.zones import Airspace, CircleZone, PolygonZone, Zone
 
@@ -205,14 +205,11 @@ def _on_plane(lat: float, lon: float, origin: GeoOrigin) -> geo.LocalPoint:
 
 def _check_polygon(vertices: Sequence[tuple[float, float]], seq: int) -> None:
     """Spec: 'the polygon must not be self-intersecting'; nor may it be flat."""
+    crossing = zones.self_intersection(tuple(vertices))
+    if crossing is not None:
+        raise FenceError(seq, f"polygon is self-intersecting (edges {crossing[0]} and "
+                              f"{crossing[1]} meet)")  # fmt: skip
     n = len(vertices)
-    edges = [(vertices[k], vertices[(k + 1) % n]) for k in range(n)]
-    for a in range(n):
-        for b in range(a + 1, n):
-            if b == a + 1 or (a == 0 and b == n - 1):
-                continue  # neighbours share a vertex
-            if _segments_cross(*edges[a], *edges[b]):
-                raise FenceError(seq, f"polygon is self-intersecting (edges {a} and {b} cross)")
     perimeter = sum(math.dist(vertices[k], vertices[(k + 1) % n]) for k in range(n))
     # Scale-free: thinner than a 2 km x 16 cm sliver (degE7 rounding alone is 1 cm).
     if abs(_signed_area(vertices)) <= 1e-5 * perimeter**2:
@@ -222,20 +219,6 @@ def _check_polygon(vertices: Sequence[tuple[float, float]], seq: int) -> None:
 def _signed_area(v: Sequence[tuple[float, float]]) -> float:
     n = len(v)
     return 0.5 * sum(v[k][0] * v[(k + 1) % n][1] - v[(k + 1) % n][0] * v[k][1] for k in range(n))
-
-
-def _segments_cross(
-    p1: tuple[float, float], p2: tuple[float, float], q1: tuple[float, float],
-    q2: tuple[float, float],
-) -> bool:  # fmt: skip
-    """Proper or touching intersection of two segments (orientation tests)."""
-
-    def orient(a: tuple[float, float], b: tuple[float, float], c: tuple[float, float]) -> float:
-        return (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0])
-
-    d1, d2 = orient(q1, q2, p1), orient(q1, q2, p2)
-    d3, d4 = orient(p1, p2, q1), orient(p1, p2, q2)
-    return (d1 * d2 < 0) and (d3 * d4 < 0)
 
 
 # --- zones -> items ---------------------------------------------------------------------------
@@ -293,29 +276,10 @@ def inclusion_rule_for(autopilot: int | None) -> str:
 
 
 def allowed(point: tuple[float, float], airspaces: Sequence[Airspace]) -> bool:
-    """Whether ``point`` (km) satisfies every airspace (the referee's and the tests' check)."""
-    return all(_allowed_in(point, a) for a in airspaces)
-
-
-def _allowed_in(point: tuple[float, float], airspace: Airspace) -> bool:
-    if any(contains(z, point) for z in airspace.exclusions):
-        return False
-    inclusions = airspace.inclusions
-    return not inclusions or any(contains(z, point) for z in inclusions)
+    """Whether ``point`` (km) satisfies every airspace (swarm_common.zones.allowed, each)."""
+    return all(zones.allowed(a, *point) for a in airspaces)
 
 
 def contains(zone: Zone, point: tuple[float, float]) -> bool:
-    """Point in zone (boundary counts as inside)."""
-    x, y = point
-    if isinstance(zone, CircleZone):
-        return math.hypot(x - zone.x_km, y - zone.y_km) <= zone.radius_km
-    inside = False
-    v = zone.vertices_km
-    n = len(v)
-    for k in range(n):
-        (x1, y1), (x2, y2) = v[k], v[(k + 1) % n]
-        if (y1 > y) != (y2 > y):
-            x_cross = x1 + (y - y1) * (x2 - x1) / (y2 - y1)
-            if x < x_cross:
-                inside = not inside
-    return inside
+    """Point in zone (its boundary counts as inside)."""
+    return zones.signed_distance(zone, *point) <= 0.0
