@@ -14,11 +14,12 @@ from __future__ import annotations
 
 import ipaddress
 import logging
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from swarm_common.scenario import GeoOrigin, PlannerParams, Rules
 from swarm_common.signing import Signing
+from swarm_common.zones import Airspace
 
 LINK_MODES = ("udpin", "udpout")
 DEFAULT_CONTROL_SOCKET = "/run/planner-service/control.sock"
@@ -109,6 +110,8 @@ class PlannerConfig:
     turn_rate_dps: float = 12.0  # the vehicles' turn-rate limit (planning/flight.py)
     # (UAV, enemy) named in own[i].target: under auto the UAVs that keep their target.
     pins: tuple[tuple[str, str], ...] = ()
+    # The named scenario's no_fly: zones (every own UAV is held to them); empty: none.
+    no_fly: Airspace = field(default_factory=Airspace)
 
     def cycle_timeout_wall_s(self, dt_s: float, time_scale: float) -> float:
         """The wall-clock wait for a cycle's plan before the planning process is replaced."""

@@ -196,7 +196,7 @@ class ServicePlannerSection(Section):
             s = load_scenario(config_path.parent / self.scenario)  # its errors name its file
             base = PlannerConfig(
                 s.rules, s.planner, s.speed_mps, s.area_half_width_km, s.altitude_m,
-                turn_rate_dps=s.turn_rate_dps,
+                turn_rate_dps=s.turn_rate_dps, no_fly=s.no_fly,
             )  # fmt: skip
         else:
             # _base made sure of them
@@ -224,6 +224,7 @@ class ServicePlannerSection(Section):
             upload_tolerance_m=self.upload_tolerance_m,
             cycle_timeout_s=self.cycle_timeout_s,
             turn_rate_dps=_given(self.turn_rate_dps, base.turn_rate_dps),
+            no_fly=base.no_fly,
         )
 
 

@@ -43,8 +43,10 @@ def engagement_text(s: dict[str, Any]) -> str:
         ),
         *([f"shot down (kill)   {', '.join(s['killed'])}"] if s.get("killed") else []),
         "violations         "
-        + ", ".join(f"{k} {v[k]}" for k in ("threat", "separation", "yaw", "boundary")),
+        + ", ".join(f"{k} {v[k]}" for k in KINDS if k in v),
         f"min threat dist    {s['min_threat_distance_km']:.3f} km",
+        *([f"zone clearance     {_zones(s['zone_clearance_km'])}"]
+          if s.get("zone_clearance_km") else []),
         f"min separation     {s['min_separation_km']:.3f} km",
         f"max turn / S_min   {s['max_turn_deg']:.2f} deg",
         f"cycles             {s['cycles']}",
@@ -65,6 +67,13 @@ def engagement_text(s: dict[str, Any]) -> str:
             f"retries {s['upload_retries_total']}, no-mission re-uploads {s['no_mission_reported']}"
         )
     return "\n".join(lines)
+
+
+KINDS = ("threat", "separation", "yaw", "boundary", "no_fly")  # no_fly: only with zones
+
+
+def _zones(clearance: dict[str, float]) -> str:
+    return ", ".join(f"{z} {d:.3f} km" for z, d in clearance.items())
 
 
 def _num(x: Any) -> str:

@@ -41,7 +41,7 @@ from swarm_common.scenario import Scenario
 
 log = logging.getLogger(__name__)
 
-KNOWN_TIER = {"threat": TIER_THREAT, "separation": TIER_SEPARATION}
+KNOWN_TIER = {"threat": TIER_THREAT, "separation": TIER_SEPARATION, "no_fly": TIER_THREAT}
 """The plan's constraint tier that a flown episode of each kind breaks."""
 
 
@@ -174,14 +174,26 @@ class EngagementResult:
             "plans_judged": v.plans_judged,
             "plan_time_ms": {k: round(x, 2) for k, x in self.plan_time_ms().items()},
             **self.tracking.summary(),
+            **self._zones(),
             "episodes": self.episodes(),
         }
+
+    def _zones(self) -> dict[str, object]:
+        """With no-fly zones: the flown tracks' least clearance from each (negative: in it)."""
+        zones = self.verdict.zone_clearance_km
+        if not zones:
+            return {}
+        return {"min_zone_km": round(min(zones.values()), 4),
+                "zone_clearance_km": {k: round(x, 4) for k, x in zones.items()}}  # fmt: skip
 
 
 def snapshot_of(world: World) -> Snapshot:
     """What a perfect sensor would report now: the planner's view of the world."""
+    no_fly = world.scenario.no_fly
+    airspaces = (no_fly,) if no_fly else ()  # every UAV is held to the scenario's zones
     own = tuple(
-        OwnState(u.id, u.x_km, u.y_km, u.heading_rad, u.target, done=u.done, heard=u.alive)
+        OwnState(u.id, u.x_km, u.y_km, u.heading_rad, u.target, done=u.done, heard=u.alive,
+                 airspaces=airspaces)
         for u in world.own
     )
     enemies = tuple(

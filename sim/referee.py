@@ -13,7 +13,13 @@ Constraint checks on the flown tracks, each counted as episodes (a UAV entering 
 state, with when it began and its worst in ``episodes``):
 - threat: an own UAV within ``threat_radius_km`` of a live enemy that is not its target (eq. 5);
 - separation: two own UAVs closer than ``min_separation_km`` (eq. 6, at equal time);
-- boundary: an own UAV outside the mission area (eq. 3).
+- boundary: an own UAV outside the mission area (eq. 3);
+- no_fly: an own UAV inside an exclusion zone, or outside the inclusion zones, of an airspace it
+  is held to (``swarm_common.zones``: the scenario's ``no_fly:``, a vehicle's fence), with its
+  depth (km, ``worst``) and duration; one airspace's episodes apart from another's. The kind
+  (and its count in ``violations``) appears only where some UAV is held to an airspace, so a
+  scenario without zones is judged as before. ``zone_clearance_km``: the flown tracks' least
+  clearance from each zone (outside an exclusion, inside an inclusion; negative: in it).
 And on the plans (eq. 1-2 constrain the plan, and a vehicle turning at its limit cannot show a
 broken yaw limit on its track): every mission a vehicle accepts (``judge_mission``) counts as
 one ``yaw`` violation when a turn between consecutive mission items exceeds ``max_yaw_deg`` or
@@ -31,12 +37,17 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from itertools import pairwise
 
 import numpy as np
 
 from sim.world import TICK_S, Aircraft, Event, OwnUav, World, wrap_pi
+from swarm_common.zones import Airspace, clearance_km, signed_distance
+
+AirspacesOf = Callable[[str], tuple[Airspace, ...]]
+"""The airspaces a UAV (by id) is held to now: the scenario's no-fly zones, its fence."""
 
 VIOLATION_KINDS = ("threat", "separation", "yaw", "boundary")
 YAW_TOLERANCE_DEG = 0.01  # mission items are degE7 (1 cm): their turns are good to ~1e-5 deg
@@ -47,11 +58,12 @@ SEGMENT_TOLERANCE_KM = 1e-4
 class Episode:
     """One stretch of a broken constraint on the flown tracks (or one broken plan, for yaw)."""
 
-    kind: str  # threat | separation | boundary | yaw
-    ids: tuple[str, ...]  # the UAV(s), and the enemy for threat
+    kind: str  # threat | separation | boundary | yaw | no_fly
+    ids: tuple[str, ...]  # the UAV(s), and the enemy for threat, the airspace for no_fly
     t_start: float
     t_end: float | None = None  # None while it lasts
     worst: float = 0.0  # threat/separation: closest approach km; boundary: furthest out km;
+    # no_fly: deepest km (into an exclusion zone, or out of the inclusions);
     # yaw: the largest turn (deg) of the plan, or its shortest leg (km) when that broke S_min
 
 
@@ -85,12 +97,21 @@ class Verdict:
     struck_by: dict[str, str] = field(default_factory=dict)  # enemy -> the UAV that struck it
     episodes: list[Episode] = field(default_factory=list)
     plans_judged: int = 0
+    # Per zone (``no_fly[i]``; another airspace's ``UAV:airspaceK[i]``), the least clearance
+    # flown; empty when no UAV is held to an airspace.
+    zone_clearance_km: dict[str, float] = field(default_factory=dict)
 
 
 class Referee:
     """Watches a World tick by tick and keeps the score."""
 
-    def __init__(self, world: World) -> None:
+    def __init__(
+        self,
+        world: World,
+        airspaces: AirspacesOf | Mapping[str, tuple[Airspace, ...]] | None = None,
+    ) -> None:
+        """``airspaces``: what each own UAV is held to (a mapping by id, or a callable asked
+        every tick, for fences that arrive later); default: the scenario's ``no_fly:`` for all."""
         self.world = world
         s = world.scenario
         self.rules = s.rules
@@ -102,6 +123,11 @@ class Referee:
         self.outcome = "running"
         self.end_time = 0.0
         self.violations = dict.fromkeys(VIOLATION_KINDS, 0)
+        self._no_fly = s.no_fly
+        self.airspaces_of = _airspaces_of(airspaces, s.no_fly)
+        self.zone_clearance_km: dict[str, float] = {}
+        if any(self.airspaces_of(u.id) for u in world.own):
+            self.violations["no_fly"] = 0
         self.episodes: list[Episode] = []
         self.plans_judged = 0
         self._open: dict[tuple[str, ...], Episode] = {}
@@ -205,7 +231,7 @@ class Referee:
         """Open an episode when ``key`` becomes violated, follow its worst, close it after."""
         episode = self._open.get(key)
         if violated and episode is None:
-            self.violations[key[0]] += 1
+            self.violations[key[0]] = self.violations.get(key[0], 0) + 1
             episode = self._open[key] = Episode(key[0], key[1:], round(self.world.t, 3))
             episode.worst = worst
             self.episodes.append(episode)
@@ -239,6 +265,7 @@ class Referee:
                     self._flag(("threat", uav.id, w.enemies[j].id), True, float(d[i, j]))
             out = max(abs(uav.x_km), abs(uav.y_km)) - half
             self._flag(("boundary", uav.id), out > 0.0, out)
+            self._check_zones(uav)
             self._note_heading(uav)
             turn = abs(math.degrees(sum(self._turns[uav.id])))
             self.max_turn_deg = max(self.max_turn_deg, turn)
@@ -254,6 +281,23 @@ class Referee:
                 self._flag(key, False)
         for a, b in np.argwhere(close):  # row-major: the order the pairs were always judged
             self._flag(("separation", flying[a].id, flying[b].id), True, float(d[a, b]))
+
+    def _check_zones(self, uav: OwnUav) -> None:
+        """The UAV against every airspace it is held to: an episode while it is not allowed
+        there, and each zone's least clearance so far."""
+        for k, airspace in enumerate(self.airspaces_of(uav.id)):
+            if not airspace:
+                continue
+            label = "no_fly" if airspace == self._no_fly else f"{uav.id}:airspace{k}"
+            x, y = uav.x_km, uav.y_km
+            for i, zone in enumerate(airspace.zones):
+                sd = signed_distance(zone, x, y)
+                clear = -sd if zone.inclusion else sd
+                name = f"{label}[{i}]"
+                self.zone_clearance_km[name] = min(self.zone_clearance_km.get(name, math.inf),
+                                                   clear)  # fmt: skip
+            allowed_by = clearance_km(airspace, x, y)
+            self._flag(("no_fly", uav.id, label), allowed_by < 0.0, -allowed_by)
 
     def _threat_pairs(self, flying: list[OwnUav]) -> tuple[np.ndarray, np.ndarray] | None:
         """UAV x enemy distances, and which pairs the threat check applies to: a live enemy
@@ -289,7 +333,20 @@ class Referee:
             struck_by=dict(self.struck_by),
             episodes=list(self.episodes),
             plans_judged=self.plans_judged,
+            zone_clearance_km=dict(self.zone_clearance_km),
         )
+
+
+def _airspaces_of(
+    given: AirspacesOf | Mapping[str, tuple[Airspace, ...]] | None, no_fly: Airspace
+) -> AirspacesOf:
+    if given is None:
+        every = (no_fly,) if no_fly else ()
+        return lambda _uav: every
+    if isinstance(given, Mapping):
+        table = dict(given)
+        return lambda uav: table.get(uav, ())
+    return given
 
 
 def _distances(a: list[OwnUav] | list[Aircraft], b: list[OwnUav] | list[Aircraft]) -> np.ndarray:

@@ -9,12 +9,14 @@ hover text).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Collection, Mapping, Sequence
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
 from pydantic import Field, StringConstraints, model_validator
 
+from swarm_common.geo import GeoPoint, to_local
 from swarm_common.scenario import (
     DEFAULT_REASSIGN_GAIN_S,
     Algorithm,
@@ -38,6 +40,15 @@ from swarm_common.yamlfields import (
     load_yaml_mapping,
     reason_for_any_error,
     validate,
+)
+from swarm_common.zones import (
+    Airspace,
+    CircleZone,
+    PolygonZone,
+    Zone,
+    polygon_edges,
+    self_intersection,
+    signed_distance,
 )
 
 
@@ -273,6 +284,114 @@ class EnemySection(_Placed):
     """At most 8 characters (ADSB_VEHICLE.callsign); default: the id's first 8."""
 
 
+class CircleSection(Section):
+    """A circle: {x_km, y_km, radius_km} in the local frame, or {lat_deg, lon_deg, radius_m}."""
+
+    x_km: Number | None = None
+    y_km: Number | None = None
+    radius_km: Number | None = Field(None, gt=0)
+    lat_deg: Number | None = Field(None, ge=-89, le=89)
+    lon_deg: Number | None = Field(None, ge=-180, le=180)
+    radius_m: Number | None = Field(None, gt=0)
+
+    @model_validator(mode="after")
+    def _one_frame(self) -> CircleSection:
+        local = (self.x_km, self.y_km, self.radius_km)
+        geo = (self.lat_deg, self.lon_deg, self.radius_m)
+        if any(v is not None for v in local) and any(v is not None for v in geo):
+            raise invalid("", "give x_km, y_km, radius_km or lat_deg, lon_deg, radius_m, not both")
+        keys = ("x_km", "y_km", "radius_km") if any(v is not None for v in local) or not any(
+            v is not None for v in geo) else ("lat_deg", "lon_deg", "radius_m")  # fmt: skip
+        for key in keys:
+            if getattr(self, key) is None:
+                raise invalid(key, "is required")
+        return self
+
+
+class GeoVertex(Section):
+    """A polygon vertex as WGS84 latitude and longitude."""
+
+    lat_deg: Number = Field(ge=-89, le=89)
+    lon_deg: Number = Field(ge=-180, le=180)
+
+
+Vertex = Annotated[
+    tuple[Number, Number] | GeoVertex,
+    reason_for_any_error("must be [x_km, y_km] (finite numbers) or {lat_deg, lon_deg}"),
+]
+
+
+class NoFlySection(Section):
+    """One zone: a circle or a polygon; an exclusion (no-fly) zone unless inclusion: true."""
+
+    name: Text | None = None
+    """For messages; default: no_fly[i]."""
+    inclusion: Flag = False
+    """true: the UAVs must stay inside it (or inside another inclusion zone), as a fence."""
+    circle: CircleSection | None = None
+    polygon: tuple[Vertex, ...] | None = None
+    """Vertices in order, at least 3, not closed (the last joins the first), not crossing."""
+
+    @model_validator(mode="after")
+    def _one_shape(self) -> NoFlySection:
+        if (self.circle is None) == (self.polygon is None):
+            raise invalid("", "give exactly one of circle: or polygon:")
+        if self.polygon is not None and len(self.polygon) < 3:
+            raise invalid("polygon", f"needs at least 3 vertices, got {len(self.polygon)}")
+        return self
+
+    def zone(self, origin: GeoOrigin) -> Zone:
+        def local(lat: float, lon: float) -> tuple[float, float]:
+            p = to_local(GeoPoint(lat, lon, origin.alt_m), origin)
+            return (p.x_km, p.y_km)
+
+        c = self.circle
+        if c is not None:
+            if c.lat_deg is not None and c.lon_deg is not None and c.radius_m is not None:
+                x, y = local(c.lat_deg, c.lon_deg)
+                return CircleZone(x, y, c.radius_m / 1000.0, self.inclusion)
+            assert c.x_km is not None and c.y_km is not None and c.radius_km is not None
+            return CircleZone(c.x_km, c.y_km, c.radius_km, self.inclusion)
+        assert self.polygon is not None
+        ring = tuple(
+            local(q.lat_deg, q.lon_deg) if isinstance(q, GeoVertex) else (q[0], q[1])
+            for q in self.polygon
+        )
+        return PolygonZone(ring, self.inclusion)
+
+
+def zone_problem(zone: Zone, half: float) -> tuple[str, str] | None:
+    """(key below the zone's, reason) of what makes one zone unusable: a polygon's repeated
+    vertex (a closing one too), its crossing edges, no area; a zone wholly outside the area."""
+    if isinstance(zone, PolygonZone):
+        ring = zone.vertices_km
+        for j, q in enumerate(ring):
+            for i in range(j):
+                if math.dist(ring[i], q) < 1e-9:
+                    if i == 0 and j == len(ring) - 1:
+                        return (f"polygon[{j}]", "repeats the first vertex: leave it out (the "
+                                "last vertex joins the first)")  # fmt: skip
+                    return f"polygon[{j}]", f"repeats vertex {i}"
+        crossing = self_intersection(ring)
+        if crossing is not None:
+            a, b = crossing
+            n = len(ring)
+            return (f"polygon[{b}]", f"edge {b}-{(b + 1) % n} crosses edge {a}-{(a + 1) % n}: a "
+                    "polygon must not intersect itself")  # fmt: skip
+        area = 0.5 * abs(sum(x0 * y1 - x1 * y0 for (x0, y0), (x1, y1) in polygon_edges(ring)))
+        if area < 1e-9:
+            return "polygon", "has no area (its vertices are on one line)"
+        xs, ys = [x for x, _ in ring], [y for _, y in ring]
+        key = "polygon"
+    else:
+        r = zone.radius_km
+        xs, ys = [zone.x_km - r, zone.x_km + r], [zone.y_km - r, zone.y_km + r]
+        key = "circle"
+    if min(xs) >= half or max(xs) <= -half or min(ys) >= half or max(ys) <= -half:
+        return key, f"lies wholly outside the area (±{half:g} km)"
+    return None
+
+
 class ScenarioFile(Section):
     """A scenario file. Frame: local ENU in km, origin at the centre of the area."""
 
@@ -298,6 +417,8 @@ class ScenarioFile(Section):
     own: tuple[OwnSection, ...] = Field(min_length=1)
     enemies: tuple[EnemySection, ...] = Field(min_length=1)
     planner: PlannerSection = Field(default_factory=PlannerSection)
+    no_fly: tuple[NoFlySection, ...] = ()
+    """Zones the UAVs must keep out of (and, with inclusion: true, inside), as a geofence."""
 
     @model_validator(mode="after")
     def _whole_file(self) -> ScenarioFile:
@@ -320,7 +441,31 @@ class ScenarioFile(Section):
         )
         if problem:
             raise invalid(*problem)
+        zones = self.zones()
+        for i, zone in enumerate(zones):
+            fault = zone_problem(zone, half)
+            if fault:
+                raise invalid(f"no_fly[{i}].{fault[0]}", fault[1])
+        for j, o in enumerate(self.own):
+            start = self._start_problem(zones, o.x_km, o.y_km)
+            if start:
+                raise invalid(f"own[{j}]", start)
         return self
+
+    def zones(self) -> tuple[Zone, ...]:
+        origin = self.origin.origin()
+        return tuple(z.zone(origin) for z in self.no_fly)
+
+    def _start_problem(self, zones: tuple[Zone, ...], x: float, y: float) -> str | None:
+        """Why a UAV cannot start at (x, y): inside an exclusion zone, or outside every
+        inclusion zone (a plan could never be feasible)."""
+        for i, (z, spec) in enumerate(zip(zones, self.no_fly, strict=True)):
+            if not z.inclusion and signed_distance(z, x, y) <= 0.0:
+                return f"starts inside exclusion zone {spec.name or f'no_fly[{i}]'}"
+        inclusions = [z for z in zones if z.inclusion]
+        if inclusions and all(signed_distance(z, x, y) > 0.0 for z in inclusions):
+            return "starts outside every inclusion zone of no_fly"
+        return None
 
     def scenario(self, path: str | Path) -> Scenario:
         rules = self.rules.rules()
@@ -351,4 +496,5 @@ class ScenarioFile(Section):
             ),
             planner=self.planner.params(self.assignment, self.reassign_gain_s),
             source=str(path),
+            no_fly=Airspace(self.zones()),
         )

@@ -14,6 +14,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
 
 @dataclass(frozen=True)
 class CircleZone:
@@ -164,3 +166,35 @@ def push_out(
             if ok(px, py):
                 return (px, py)
     return (x, y)
+
+
+def clearance_at(airspace: Airspace, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """``clearance_km`` at many points at once (arrays of one shape); inf where nothing holds."""
+    x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+    clear = np.full(x.shape, np.inf)
+    best_inside = np.full(x.shape, -np.inf)
+    for z in airspace.zones:
+        sd = _signed_at(z, x, y)
+        if z.inclusion:
+            best_inside = np.maximum(best_inside, -sd)
+        else:
+            clear = np.minimum(clear, sd)
+    if airspace.inclusions:
+        clear = np.minimum(clear, best_inside)
+    return clear
+
+
+def _signed_at(zone: Zone, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    if isinstance(zone, CircleZone):
+        return np.hypot(x - zone.x_km, y - zone.y_km) - zone.radius_km
+    d = np.full(x.shape, np.inf)
+    inside = np.zeros(x.shape, dtype=bool)
+    for (x0, y0), (x1, y1) in polygon_edges(zone.vertices_km):
+        ex, ey = x1 - x0, y1 - y0
+        ll = max(ex * ex + ey * ey, 1e-18)
+        u = np.clip(((x - x0) * ex + (y - y0) * ey) / ll, 0.0, 1.0)
+        d = np.minimum(d, np.hypot(x - x0 - u * ex, y - y0 - u * ey))
+        if y0 != y1:
+            crosses = ((y0 > y) != (y1 > y)) & (x < x0 + (y - y0) * ex / ey)
+            inside ^= crosses
+    return np.where(inside, -d, d)

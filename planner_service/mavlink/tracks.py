@@ -51,6 +51,7 @@ from planner_service.planning.snapshot import (
 )
 from swarm_common import flight_modes, geo
 from swarm_common.mavlink import INT32_MAX, UINT16_MAX, Message, from_deg_e7, mavlink2
+from swarm_common.zones import Airspace
 
 log = logging.getLogger(__name__)
 
@@ -344,7 +345,8 @@ class TrackStore:
                 operator.append((u.id, mode))
             loiter = self._loiter(tr, x, y) if mode in LOITER_MODES else None
             own.append(OwnState(u.id, x, y, tr.heading_rad, hunted[u.id], u.id in done, heard,
-                                operator_mode=mode, loiter=loiter))  # fmt: skip
+                                operator_mode=mode, loiter=loiter,
+                                airspaces=self._airspaces(u.id)))  # fmt: skip
         struck = {hunted[u] for u in done} | set(struck)
         enemies: list[EnemyState] = []
         coasting: list[str] = []
@@ -370,6 +372,11 @@ class TrackStore:
             tuple(silent), tuple(coasting), tuple(lost), tuple(never), tuple(operator)
         )
         return Snapshot(t_s, tuple(own), tuple(enemies)), report
+
+    def _airspaces(self, uav_id: str) -> tuple[Airspace, ...]:
+        """The airspaces a UAV is held to: the scenario's no-fly zones (if any)."""
+        no_fly = self.config.planner.no_fly
+        return (no_fly,) if no_fly else ()
 
     def _enemy(self, tr: Track, struck: bool, now: float) -> EnemyState:
         """An enemy's track flown on to now: fresh, coasting or lost (module docstring)."""

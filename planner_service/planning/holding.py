@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from planner_service.planning.snapshot import EnemyState
+from swarm_common.zones import Airspace, clearance_at, push_out
 
 DIRECTIONS = 72
 """Every 5 deg: near the area's edge the flyable directions are a narrow fan (at 16 directions a
@@ -60,6 +61,8 @@ def holding_point(
     safe_km: float = 0.0,
     area_half_width_km: float | None = None,
     escape: EscapeCheck | None = None,
+    airspaces: Sequence[Airspace] = (),
+    zone_margin_km: float = 0.0,
 ) -> tuple[float, float]:
     """The best candidate, compared in the planner's order of what a miss costs in flight:
     first, with ``escape``, how far its leg breaks the escape tier (``EscapeCheck``: a leg that
@@ -75,7 +78,12 @@ def holding_point(
     candidates too (their leg cut short at the area's edge, kept if at least L / 2 long), ranked
     after those inside the margin: the margin keeps the racetrack, but a UAV 3 km from the edge
     with enemies closing from inland must be free to fly along the edge (one sent inland
-    instead was shot down between two of them), as long as it is not pinned against it."""
+    instead was shot down between two of them), as long as it is not pinned against it.
+
+    With ``airspaces`` (no-fly zones, fences), right after the enemies: how far its leg, flown
+    straight, comes within ``zone_margin_km`` of an exclusion zone or of leaving the inclusions
+    (a UAV sent to hold across a zone flew into it, its turn radius too wide to get out once
+    the leg was set); the point chosen is then pushed out of any zone (``zones.push_out``)."""
     live = [e for e in enemies if e.alive]
     around = [_candidate(position, radius_km, k) for k in range(DIRECTIONS)]
     inside = [c for c in around if max(abs(c[0]), abs(c[1])) <= half_width_km]
@@ -89,8 +97,10 @@ def holding_point(
 
     deficits = _escape_deficits(position, heading_rad, pool, speed_kmps, live, escape)
     trapped = dict(zip(pool, deficits, strict=True))
+    zoned = dict(zip(pool, _zone_deficits(position, pool, airspaces, zone_margin_km),
+                     strict=True))  # fmt: skip
 
-    def key(point: tuple[float, float]) -> tuple[float, float, float, bool, int, float]:
+    def key(point: tuple[float, float]) -> tuple[float, float, float, float, bool, int, float]:
         clearance = min((_leg_cpa(position, point, speed_kmps, e) for e in live), default=math.inf)
         spacing = min(
             (_leg_cpa(position, point, speed_kmps, o) for o in companions), default=math.inf
@@ -98,10 +108,39 @@ def holding_point(
         off = _off_heading(position, point, heading_rad)
         turn = 0 if off <= AHEAD_RAD else 1 if off <= spread_rad else 2 if off <= math.pi / 2 else 3
         margin = max(abs(point[0]), abs(point[1])) > half_width_km
-        return (trapped[point], max(safe_km - clearance, 0.0), max(spacing_km - spacing, 0.0),
-                margin, turn, -clearance)  # fmt: skip
+        return (trapped[point], max(safe_km - clearance, 0.0), zoned[point],
+                max(spacing_km - spacing, 0.0), margin, turn, -clearance)  # fmt: skip
 
-    return min(pool, key=key) if pool else position
+    best = min(pool, key=key) if pool else position
+    if not airspaces:
+        return best
+    half = half_width_km if area_half_width_km is None else area_half_width_km
+    return push_out(tuple(airspaces), best[0], best[1], zone_margin_km, half)
+
+
+ZONE_STEP_KM = 0.1
+
+
+def _zone_deficits(
+    position: tuple[float, float],
+    points: Sequence[tuple[float, float]],
+    airspaces: Sequence[Airspace],
+    margin_km: float,
+) -> list[float]:
+    """Per point, how far the straight leg to it (sampled every 100 m) comes inside
+    ``margin_km`` of what the airspaces allow, at its worst; zeros without zones."""
+    if not any(airspaces) or not points:
+        return [0.0] * len(points)
+    ends = np.array(points)
+    length = float(np.hypot(*(ends - np.array(position)).T).max())
+    f = np.linspace(0.0, 1.0, max(2, int(length / ZONE_STEP_KM) + 1))
+    x = position[0] + f[None, :] * (ends[:, 0:1] - position[0])
+    y = position[1] + f[None, :] * (ends[:, 1:2] - position[1])
+    worst = np.full(len(points), np.inf)
+    for a in airspaces:
+        if a:
+            worst = np.minimum(worst, clearance_at(a, x, y).min(axis=1))
+    return [float(d) for d in np.maximum(margin_km - worst, 0.0)]
 
 
 def _escape_deficits(

@@ -60,7 +60,7 @@ from planner_service.planning.problem import (
 )
 from planner_service.planning.snapshot import EnemyState, OwnState, Snapshot
 from swarm_common.scenario import PlannerParams, Rules, default_turn_rate_dps
-from swarm_common.zones import Airspace
+from swarm_common.zones import Airspace, push_out
 
 FIXED_TRACK_KM = 20.0
 """How far ahead an aircraft we do not plan for is assumed to fly straight on."""
@@ -321,19 +321,26 @@ def aim_for(
             safe_km=rules.threat_radius_km + params.threat_margin_km,
             area_half_width_km=area_half_width_km - params.aim_margin_km,
             escape=escape,
+            airspaces=uav.airspaces,
+            zone_margin_km=params.zone_margin_km,
         )
     if params.target_model == "current":
-        return (target.x_km, target.y_km)
-    return aim_point(
-        (uav.x_km, uav.y_km),
-        (target.x_km, target.y_km),
-        (target.vx_kmps, target.vy_kmps),
-        speed_kmps,
-        rules.strike_range_km,
-        area_half_width_km,
-        params.max_lead_s,
-        aim_half_width=area_half_width_km - params.aim_margin_km,
-    )
+        aim = (target.x_km, target.y_km)
+    else:
+        aim = aim_point(
+            (uav.x_km, uav.y_km),
+            (target.x_km, target.y_km),
+            (target.vx_kmps, target.vy_kmps),
+            speed_kmps,
+            rules.strike_range_km,
+            area_half_width_km,
+            params.max_lead_s,
+            aim_half_width=area_half_width_km - params.aim_margin_km,
+        )
+    # A path that ends in a no-fly zone can never be feasible: its end is moved out (an
+    # enemy inside one is struck from its edge, within strike range).
+    return push_out(uav.airspaces, *aim, params.zone_margin_km,
+                    area_half_width_km - params.aim_margin_km)  # fmt: skip
 
 
 def _companions(
