@@ -7,6 +7,12 @@ own UAVs near one edge or anywhere, and in half of the files crossing assignment
 ordered along one axis hunt targets ordered the other way, so their paths must cross). The rules
 are the paper's. The same seed writes the same files.
 
+With ``--no-fly``, each file also gets 0 to 3 exclusion zones (``no_fly:``): circles of 0.8 to
+2 km, and star-shaped polygons of 5 to 8 vertices, convex (one radius) or not (radii from half
+to all of it), each centre inside the area and every zone ``ZONE_CLEAR_KM`` or more from every
+own UAV's start. Zones are drawn from a stream of their own (the seed, the file's index), so the
+layouts are those of the same seed without the option.
+
 A scenario is only written if it is fair: no own UAV starts within ``MIN_OWN_ENEMY_KM`` of an
 enemy (inside 2 km it would be lost at t = 0, inside 3 km it would start in a threat radius) or
 within ``MIN_OWN_OWN_KM`` of another own UAV, and every aircraft starts ``EDGE_MARGIN_KM`` or more
@@ -39,6 +45,10 @@ RULES = {
     "min_separation_km": 1.0,
 }
 TRIES = 200
+ZONE_CLEAR_KM = 3.0
+"""Every zone this far or more from every own UAV's start: a UAV heading straight at one can
+still turn away (a reversal takes 2R = 1.9 km at 200 m/s and 12 deg/s)."""
+ZONE_STREAM = 0x20F1
 
 
 @dataclass(frozen=True)
@@ -133,6 +143,40 @@ def _assignment(
     return targets
 
 
+def random_zones(rng: np.random.Generator, layout: Layout) -> list[dict[str, object]]:
+    """0 to 3 exclusion zones clear of the own UAVs' starts (module docstring), as ``no_fly:``
+    items."""
+    inner = layout.half_km - EDGE_MARGIN_KM
+    zones: list[dict[str, object]] = []
+    wanted = int(rng.integers(0, 4))
+    for _ in range(TRIES):
+        if len(zones) == wanted:
+            break
+        centre = rng.uniform(-inner, inner, 2)
+        size = float(rng.uniform(0.8, 2.0))
+        kind = rng.integers(3)  # circle, convex polygon, non-convex polygon
+        if kind == 0:
+            ring = None
+            reach = size
+        else:
+            n = int(rng.integers(5, 9))
+            angles = np.sort(rng.uniform(0.0, 2.0 * np.pi, n))
+            radii = np.full(n, size) if kind == 1 else size * rng.uniform(0.5, 1.0, n)
+            if kind == 2:
+                radii[int(rng.integers(n))] = 0.4 * size  # at least one deep notch
+            ring = centre + np.column_stack([radii * np.cos(angles), radii * np.sin(angles)])
+            reach = float(radii.max())
+        if np.min(np.hypot(*(layout.own - centre).T)) < reach + ZONE_CLEAR_KM:
+            continue
+        if ring is None:
+            zones.append({"circle": {"x_km": round(float(centre[0]), 3),
+                                     "y_km": round(float(centre[1]), 3),
+                                     "radius_km": round(size, 3)}})  # fmt: skip
+        else:
+            zones.append({"polygon": [[round(float(x), 3), round(float(y), 3)] for x, y in ring]})
+    return zones
+
+
 def scenario_document(layout: Layout, name: str) -> dict[str, object]:
     """The YAML mapping of one scenario (the shape ``load_scenario`` reads)."""
     own = [
@@ -174,8 +218,9 @@ def scenario_document(layout: Layout, name: str) -> dict[str, object]:
     }
 
 
-def write_corpus(count: int, seed: int, out: Path) -> list[Path]:
-    """Write ``count`` scenarios to ``out`` (created); returns their paths."""
+def write_corpus(count: int, seed: int, out: Path, no_fly: bool = False) -> list[Path]:
+    """Write ``count`` scenarios to ``out`` (created); returns their paths. ``no_fly``: with
+    random exclusion zones (module docstring)."""
     out.mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng(seed)
     width = max(3, len(str(count - 1)))
@@ -184,11 +229,15 @@ def write_corpus(count: int, seed: int, out: Path) -> list[Path]:
         layout = random_layout(rng)
         name = f"gen-s{seed}-{k:0{width}d}"
         doc = scenario_document(layout, name)
+        stream = np.random.default_rng([seed, k, ZONE_STREAM])
+        zones = random_zones(stream, layout) if no_fly else []
+        if zones:
+            doc["no_fly"] = zones
         comment = (
             f"# bench.scenarios --seed {seed}: {len(layout.own)} v {len(layout.enemies)} "
             f"({len(layout.enemies) - len(layout.own)} unassigned), {2 * layout.half_km:.1f} km "
             f"area, own {layout.placement}, {'crossing' if layout.crossing else 'random'} "
-            "assignment\n"
+            "assignment" + (f", {len(zones)} no-fly zones" if no_fly else "") + "\n"
         )
         path = out / f"{name}.yaml"
         path.write_text(comment + yaml.safe_dump(doc, sort_keys=False), encoding="utf-8")
@@ -205,10 +254,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--count", type=int, required=True, help="how many scenario files")
     p.add_argument("--seed", type=int, required=True, help="seed of the generator")
     p.add_argument("--out", type=Path, required=True, help="directory to write them to")
+    p.add_argument("--no-fly", action="store_true",
+                   help="add 0-3 random exclusion zones (circles, polygons) clear of the starts")
     args = p.parse_args(argv)
     if args.count < 1:
         p.error("--count must be >= 1")
-    paths = write_corpus(args.count, args.seed, args.out)
+    paths = write_corpus(args.count, args.seed, args.out, args.no_fly)
     print(f"wrote {len(paths)} scenarios to {args.out}", file=sys.stderr)
     return 0
 

@@ -60,7 +60,7 @@ planner:                  # Table 2 and the decisions of DESIGN.md
 # and by the referee on the flown tracks. Local km, or WGS84: circle {lat_deg, lon_deg,
 # radius_m}, polygon vertices {lat_deg, lon_deg}.
 no_fly:
-  - name: chevron          # non-convex: a V whose notch faces UAV0, across its track to ENEMY0
-    polygon: [[-8.5, -1.0], [-6.8, -3.1], [-7.6, -3.5], [-8.5, -2.2], [-9.4, -3.5], [-10.2, -3.1]]
-  - name: tower            # across UAV1's track to ENEMY1
-    circle: {x_km: 3.0, y_km: -8.9, radius_km: 1.0}
+  - name: chevron          # non-convex: a V whose notch faces UAV0, across its first turn north
+    polygon: [[-9.0, -6.3], [-7.9, -7.6], [-8.3, -7.9], [-9.0, -7.0], [-9.9, -7.9], [-10.4, -7.6]]
+  - name: tower            # across UAV1's first turn west (it reaches past the edge)
+    circle: {x_km: 7.0, y_km: -9.6, radius_km: 1.0}
