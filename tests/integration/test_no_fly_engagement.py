@@ -87,8 +87,10 @@ def test_the_referee_records_entering_a_zone_with_its_depth_and_duration():
 
 
 def test_generated_scenarios_with_zones_keep_out_of_them(tmp_path):
-    # Seeded, small: the 2 v 4 and 5 v 5 files of seed 4, with one zone each.
-    paths = write_corpus(4, 4, tmp_path, no_fly=True)[2:4]
+    # Seeded, small: two 2 v N files whose tracks, flown without the zone constraint, enter a
+    # zone (seed 1 file 2: 3 zones, seed 2 file 6: one).
+    paths = [write_corpus(3, 1, tmp_path / "s1", no_fly=True)[2],
+             write_corpus(7, 2, tmp_path / "s2", no_fly=True)[6]]  # fmt: skip
     for path in paths:
         scenario = load_scenario(path)
         assert scenario.no_fly
