@@ -724,7 +724,8 @@ def _polygon_measure(
             wx, wy = x0 - px, y0 - py
             s = (wx * ey - wy * ex) * inv
             t = (wx * dy - wy * dx) * inv
-            hit = abs(denom) > TINY and s >= ZERO and s <= ONE and t >= ZERO and t <= ONE
+            # & rather than and: no branches, so that the loop vectorises
+            hit = (abs(denom) > TINY) & (s >= ZERO) & (s <= ONE) & (t >= ZERO) & (t <= ONE)
             near = min(min(da, db), min(dp0, dp1))
             d_seg[c] = min(d_seg[c], ZERO if hit else near)
             d_a[c] = min(d_a[c], da)
@@ -733,12 +734,16 @@ def _polygon_measure(
             s_hi[c] = max(s_hi[c], s if hit else -BIG)
             crossed[c] = ONE if hit else crossed[c]
             # even-odd: does the ray from A (B) toward +x cross this edge?
-            ray_a = (y0 > py) != (y1 > py) and px < x0 + (py - y0) * ex / ey_safe
-            ray_b = (y0 > by[c]) != (y1 > by[c]) and bx[c] < x0 + (by[c] - y0) * ex / ey_safe
+            ray_a = ((y0 > py) != (y1 > py)) & (px < x0 + (py - y0) * ex / ey_safe)
+            ray_b = ((y0 > by[c]) != (y1 > by[c])) & (bx[c] < x0 + (by[c] - y0) * ex / ey_safe)
             in_a[c] = ONE - in_a[c] if ray_a else in_a[c]
             in_b[c] = ONE - in_b[c] if ray_b else in_b[c]
     # M: the middle of the stretch inside (exclusion) or outside (inclusion); the ends count as
-    # crossings when they lie in that stretch.
+    # crossings when they lie in that stretch. Needed only where AB crosses an edge (or lies in
+    # an exclusion zone): when no candidate's does, the second pass over the edges is skipped.
+    needed = ZERO
+    for c in range(n):
+        needed = max(needed, crossed[c], ZERO if inclusion else in_a[c])
     mx, my = work[5], work[6]  # s_lo, s_hi are used up here: M goes in their place
     for c in range(n):
         a_in, b_in = in_a[c] > HALF, in_b[c] > HALF
@@ -749,13 +754,13 @@ def _polygon_measure(
         s = min(max(HALF * (lo + hi), ZERO), ONE)
         mx[c] = ax[c] + s * (bx[c] - ax[c])
         my[c] = ay[c] + s * (by[c] - ay[c])
-    for e in range(first, first + count):
+    for e in range(first, first + count if needed > ZERO else first):
         x0, y0, x1, y1 = edges[E_X0, e], edges[E_Y0, e], edges[E_X1, e], edges[E_Y1, e]
         ex, ey = x1 - x0, y1 - y0
         ey_safe = ey if ey != ZERO else ONE
         for c in range(n):
             d_m[c] = min(d_m[c], _to_segment(mx[c], my[c], x0, y0, ex, ey))
-            ray = (y0 > my[c]) != (y1 > my[c]) and mx[c] < x0 + (my[c] - y0) * ex / ey_safe
+            ray = ((y0 > my[c]) != (y1 > my[c])) & (mx[c] < x0 + (my[c] - y0) * ex / ey_safe)
             in_m[c] = ONE - in_m[c] if ray else in_m[c]
     for c in range(n):
         a_in, b_in, m_in = in_a[c] > HALF, in_b[c] > HALF, in_m[c] > HALF
