@@ -10,7 +10,8 @@ Besides the referee's verdict each record says what the planner knew: for every 
 separation episode on the flown tracks, whether the plan in force when it began already broke
 that tier, and whether the same cycle posed again with ten times the optimiser's budget
 (``simulate.recheck``) finds a feasible plan, i.e. whether the planner missed one that exists.
-The corpus passes (exit 0) when no UAV was lost, no separation episode happened and every
+The corpus passes (exit 0) when no UAV was lost, no separation or no-fly episode (a UAV in a
+no-fly zone, ``bench.scenarios --no-fly``) happened and every
 threat episode was known to the planner and unresolvable by the 10x check.
 
 Schedulers are reached on loopback only: the protocol has no authentication here, and a
@@ -110,6 +111,9 @@ class RunRecord:
     plan_time_ms: dict[str, float] = field(default_factory=dict)
     infeasible: list[dict[str, Any]] = field(default_factory=list)
     wall_s: float | None = None
+    # With no-fly zones: the flown tracks' least clearance from each (negative: entered).
+    min_zone_km: float | None = None
+    zone_clearance_km: dict[str, float] = field(default_factory=dict)
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> RunRecord:
@@ -171,6 +175,8 @@ def _fly(path: str, seed: int) -> RunRecord:
         tracking_error_m=dict(summary["tracking_error_m"]),  # type: ignore[call-overload]
         plan_time_ms=dict(summary["plan_time_ms"]),  # type: ignore[call-overload]
         infeasible=infeasible,
+        min_zone_km=summary.get("min_zone_km"),  # type: ignore[arg-type]
+        zone_clearance_km=dict(summary.get("zone_clearance_km", {})),  # type: ignore[call-overload]
     )
 
 
@@ -385,6 +391,8 @@ class Summary:
     median_plan_ms: float | None
     tracking_error_max_m: float | None
     failures: tuple[str, ...]
+    runs_no_fly: int = 0  # runs that entered a no-fly zone (or left the inclusions)
+    no_fly_episodes: int = 0
 
 
 def summarise(runs: Sequence[RunRecord], bad_files: Sequence[BadFile]) -> Summary:
@@ -415,6 +423,8 @@ def summarise(runs: Sequence[RunRecord], bad_files: Sequence[BadFile]) -> Summar
         median_plan_ms=round(statistics.median(plan_ms), 1) if plan_ms else None,
         tracking_error_max_m=max(tracking) if tracking else None,
         failures=(),
+        runs_no_fly=sum(any(e["kind"] == "no_fly" for e in r.episodes) for r in runs),
+        no_fly_episodes=sum(e["kind"] == "no_fly" for r in runs for e in r.episodes),
     )
     return _with_failures(s)
 
@@ -429,6 +439,7 @@ def _with_failures(s: Summary) -> Summary:
     reasons = [
         (s.lost_uavs, f"{s.lost_uavs} UAV(s) lost in {s.runs_lost} run(s)"),
         (s.separation_episodes, f"{s.separation_episodes} separation episode(s)"),
+        (s.no_fly_episodes, f"{s.no_fly_episodes} no-fly episode(s) in {s.runs_no_fly} run(s)"),
         (unknown, f"{unknown} threat episode(s) the planner did not know of"),
         (resolvable, f"{resolvable} known threat episode(s) the 10x recheck resolved"),
         (s.errors, f"{s.errors} run(s) raised"),
