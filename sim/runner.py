@@ -65,7 +65,9 @@ class Sim:
         self.config = config
         s = config.scenario
         self.world = World(s, config.seed)
-        self.referee = Referee(self.world)
+        # The referee judges each UAV against the scenario's no-fly zones and the fence its
+        # vehicle holds now (asked every tick: a fence may be loaded at any time).
+        self.referee = Referee(self.world, airspaces=self._airspaces_of)
         self.links = LinkSet(
             [
                 UdpLink(i, out, config.faults, config.seed, self._on_message, config.signing)
@@ -178,6 +180,12 @@ class Sim:
         log.info("t=%.1f %s %s %s", e.t, e.kind, e.id, e.detail)
         if self.truth is not None:
             self.truth.event(e.t, e.kind, e.id or None, **e.detail)
+
+    def _airspaces_of(self, uav_id: str) -> tuple[Airspace, ...]:
+        no_fly = self.config.scenario.no_fly
+        vehicle = getattr(self, "_by_id", {}).get(uav_id)  # none yet while the referee starts
+        fence = () if vehicle is None else vehicle.fence_held
+        return ((no_fly,) if no_fly else ()) + fence
 
     def _on_fence_change(self, uav_id: str, airspaces: tuple[Airspace, ...]) -> None:
         """A vehicle's geofence changed: into the truth log, as the airspaces it holds the UAV

@@ -143,10 +143,11 @@ class Vehicle:
             wall_clock,
             lambda r: on_mission_result(uav.id, r),
             origin=self._origin,
-            on_fence=None
-            if on_fence_change is None
-            else lambda: on_fence_change(uav.id, self.fence_airspaces()),
+            on_fence=self._fence_changed,
         )
+        self._on_fence_change = on_fence_change
+        # What the stored fence holds this UAV to, kept for the referee's every tick.
+        self.fence_held: tuple[Airspace, ...] = ()
 
     @property
     def alive(self) -> bool:
@@ -164,6 +165,11 @@ class Vehicle:
         (swarm_common.fence.held_to): what a referee judges its flown track against."""
         rule = fence.inclusion_rule_for(self._profile.autopilot)
         return fence.held_to(self.fence_airspace(), rule)
+
+    def _fence_changed(self) -> None:
+        self.fence_held = self.fence_airspaces()
+        if self._on_fence_change is not None:
+            self._on_fence_change(self.uav.id, self.fence_held)
 
     # --- MissionTarget ------------------------------------------------------------------------
 

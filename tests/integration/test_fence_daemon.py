@@ -344,5 +344,10 @@ async def test_planned_and_flown_stay_inside_the_fence(short_dir: Path) -> None:
                 assert zones.allowed(airspace, *p), f"{uid}: planned waypoint {p} not allowed"
         for p in flown[uid]:
             assert zones.allowed(airspace, *p), f"{uid}: flew through {p}"
+    # The sim's referee, judging every tick against each vehicle's fence, agrees.
+    assert sim.referee.violations.get("no_fly", 0) == 0, sim.referee.episodes
+    clearances = sim.referee.zone_clearance_km
+    assert {k.split(":")[0] for k in clearances} == set(flown), clearances
+    assert min(clearances.values()) >= 0.0, clearances
     # The planner did have to turn UAV0 off its straight line through the zone.
     assert any(abs(x - y) > 0.5 for x, y in flown["UAV0"])

@@ -199,3 +199,19 @@ async def test_fence_changes_go_to_the_truth_log(paper: Scenario, tmp_path) -> N
     assert fences[0]["airspaces"] == json.loads(json.dumps([dataclasses.asdict(a) for a in held]))
     assert len(held) == 1  # one inclusion: intersection and union agree
     assert fences[1]["airspaces"] == []
+
+
+async def test_the_referee_judges_the_track_against_the_fence(paper: Scenario) -> None:
+    """An exclusion circle loaded around where UAV0 flies: the referee opens a no_fly episode
+    for it (the fence's airspace, not the scenario's), and UAV1 (no fence) has none."""
+    async with running_sim(paper, "px4", speed=4) as (sim, gcs):
+        u0 = sim.vehicles[0].uav
+        around = Airspace((CircleZone(u0.x_km, u0.y_km, 3.0),))
+        items = to_messages(fence_items(around, paper.origin))
+        assert await gcs.upload(UAV, items, mission_type=FENCE) == mavlink2.MAV_MISSION_ACCEPTED
+        await gcs.expect("GLOBAL_POSITION_INT", src=UAV)
+        await gcs.expect("GLOBAL_POSITION_INT", src=UAV)  # a tick or two judged
+        episodes = [e for e in sim.referee.episodes if e.kind == "no_fly"]
+        assert episodes and {e.ids[0] for e in episodes} == {"UAV0"}
+        assert sim.referee.violations.get("no_fly", 0) >= 1
+        assert any(k.startswith("UAV0:airspace0") for k in sim.referee.zone_clearance_km)
