@@ -188,6 +188,9 @@ def config_copy(tmp_path: Path, old: str, new: str) -> Path:
         ("log_level: INFO", "log_level: INFO\nsigning: {require: false}", "signing.require",
          "needs signing.key_file"),
         ("  keep: 20", "  kept: 20", "records.kept", "unknown key"),
+        ("  retry_max_s: 30.0", "  retry_max_s: 0.5", "fence.retry_max_s",
+         "must be >= 1 (retry_min_s)"),
+        ("  refresh_s: 30.0", "  refresh_s: 0", "fence.refresh_s", "must be >= 1, got 0"),
     ],
 )  # fmt: skip
 def test_bad_configs_name_file_key_and_reason(
@@ -305,3 +308,8 @@ def test_wild_values_are_config_errors_cut_short(
         load_scenario(path)
     assert (err.value.key, reason in err.value.reason) == (key, True), str(err.value)
     assert len(str(err.value)) < len(str(path)) + 160
+
+
+def test_the_fence_settings_are_read(tmp_path: Path) -> None:
+    path = config_copy(tmp_path, "  refresh_s: 30.0", "  refresh_s: 12.5")
+    assert load_config(path).fence.refresh_s == 12.5
