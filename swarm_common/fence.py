@@ -13,7 +13,10 @@ Which points an inclusion set allows differs between autopilots, so ``held_to`` 
 autopilot: PX4 (navigator/geofence.cpp checkPolygons) allows a point inside ANY inclusion zone;
 ArduPilot (AC_PolyFence_loader::breached) by default requires ALL of them (the intersection; the
 union only with FENCE_OPTIONS INCLUSION_UNION). The zones of ``swarm_common.zones`` mean the
-union, so the intersection is expressed as one Airspace per inclusion zone.
+union, so the intersection is expressed as one Airspace per inclusion zone. Any other autopilot
+(MAV_AUTOPILOT_GENERIC: the spec's groups, a union of intersections that a tuple of Airspaces
+cannot express in general) is held to the intersection too: the stricter reading, inside every
+zone is inside any group.
 
 Parsing is strict: a fence that cannot be read whole is refused with ``FenceError`` (which item,
 why), never half taken. Pure functions; no MAVLink transport here.

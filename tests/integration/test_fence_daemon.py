@@ -351,3 +351,25 @@ async def test_planned_and_flown_stay_inside_the_fence(short_dir: Path) -> None:
     assert min(clearances.values()) >= 0.0, clearances
     # The planner did have to turn UAV0 off its straight line through the zone.
     assert any(abs(x - y) > 0.5 for x, y in flown["UAV0"])
+
+
+async def test_a_vehicle_that_lost_its_mission_has_its_fence_read_again(short_dir: Path) -> None:
+    """No periodic re-read within the test (refresh_s 1 h): a vehicle reporting no mission (a
+    reboot, a clear) makes the daemon read its fence again at once."""
+    from sim.mission_items import MissionItem
+
+    scenario = load_scenario(PAPER)
+    settings = FenceConfig(refresh_s=3600.0, retry_min_s=0.3, retry_max_s=1.0)
+    async with sim_and_service(short_dir, PAPER, fence=settings) as (sim, service, _):
+        watch, up = service.fences["UAV0"], service.uploaders["UAV0"]
+        await wait_for(lambda: watch.state == "none" and up.held is not None, 30.0)
+        # The vehicle "reboots" with a fence loaded meanwhile: a new fence, no mission.
+        server = sim.vehicles[0].missions
+        items = fence_items(Airspace((INCLUDE,)), scenario.origin)
+        server.fence = [
+            MissionItem(i.seq, i.frame, i.command, 0, 0, i.param1, 0.0, 0.0, 0.0, i.x, i.y, 0.0, 1)
+            for i in items
+        ]
+        server._clear()
+        await wait_for(lambda: watch.state == "zones", 10.0)
+        assert up.counters.no_mission_reported >= 1 and watch.counters.changes == 1
