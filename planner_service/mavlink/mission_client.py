@@ -47,6 +47,10 @@ MISSION_TYPES = frozenset(
 )
 
 
+MAX_FENCE_ITEMS = 255
+"""More fence items than any autopilot stores (ArduPilot: at most 255, PX4: 64) is not a fence."""
+
+
 class MissionError(Exception):
     """A mission transfer that did not complete."""
 
@@ -261,9 +265,11 @@ class MissionClient:
 
     # --- download -------------------------------------------------------------------------
 
-    async def download(self, mission_type: int = MAV_MISSION_TYPE_MISSION) -> list[MissionItemInt]:
+    async def download(
+        self, mission_type: int = MAV_MISSION_TYPE_MISSION, max_count: int = 65535
+    ) -> list[MissionItemInt]:
         """The mission (or fence) the vehicle holds, as it reports it (ArduPilot's mission: home
-        at seq 0)."""
+        at seq 0). A MISSION_COUNT above ``max_count`` is refused (MissionError) unread."""
         self._mission_type = mission_type
         self._drain()
         timing = self.timing
@@ -274,6 +280,10 @@ class MissionClient:
             timing.mission_timeout_s,
             timing.retries,
         )
+        if int(count_msg.count) > max_count:
+            raise MissionError(
+                f"sysid {self.sysid}: MISSION_COUNT {int(count_msg.count)} (more than {max_count})"
+            )
         items = []
         for seq in range(int(count_msg.count)):
             msg = await self._ask(
@@ -295,7 +305,7 @@ class MissionClient:
 
     async def download_fence(self) -> list[MissionItemInt]:
         """The geofence the vehicle holds (MAV_MISSION_TYPE_FENCE items, seq 0..)."""
-        return await self.download(MAV_MISSION_TYPE_FENCE)
+        return await self.download(MAV_MISSION_TYPE_FENCE, MAX_FENCE_ITEMS)
 
     async def _ask(
         self,

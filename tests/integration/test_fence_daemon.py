@@ -144,6 +144,7 @@ class SilentVehicle:
         self.encoder = Encoder(sysid, 1)
         self.decoder = Decoder()
         self.answer = False
+        self.count = 0  # the MISSION_COUNT it answers
         self.requests = 0
 
     def send(self, msg: mavlink2.MAVLink_message) -> None:
@@ -163,7 +164,8 @@ class SilentVehicle:
                     if msg.get_type() == "MISSION_REQUEST_LIST":
                         self.requests += 1
                         if self.answer:
-                            self.send(mavlink2.MAVLink_mission_count_message(245, 190, 0, 1))
+                            count = mavlink2.MAVLink_mission_count_message(245, 190, self.count, 1)
+                            self.send(count)
 
 
 async def test_fence_read_timeout_is_counted_retried_and_shown(short_dir: Path) -> None:
@@ -193,6 +195,12 @@ async def test_fence_read_timeout_is_counted_retried_and_shown(short_dir: Path) 
             vehicle.answer = True
             await wait_for(lambda: watch.state == "none", 5.0)
             assert watch.counters.reads >= 1
+            # A count no autopilot stores is refused unread (no 60000 requests); fence kept.
+            vehicle.count = 60000
+            errors = watch.counters.errors
+            await wait_for(lambda: watch.counters.errors > errors, 5.0)
+            assert watch.state == "none" and "MISSION_COUNT 60000" in watch.last_error
+            vehicle.count = 0
             # Silent again: the read fails, the last fence read is kept.
             vehicle.answer = False
             failed = watch.counters.timeouts
