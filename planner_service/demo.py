@@ -128,6 +128,7 @@ def config_for(
             scenario.altitude_m,
             seed=seed,
             pins=tuple((o.id, o.target) for o in scenario.own if o.target),
+            no_fly=scenario.no_fly,
         ),
         dt_s=params.dt_s,
         # Aircraft of the scenario fly at speed_mps: a report twice as fast is a wild value.
