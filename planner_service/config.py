@@ -14,11 +14,12 @@ from __future__ import annotations
 
 import ipaddress
 import logging
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from swarm_common.scenario import GeoOrigin, PlannerParams, Rules
 from swarm_common.signing import Signing
+from swarm_common.zones import Airspace
 
 LINK_MODES = ("udpin", "udpout")
 DEFAULT_CONTROL_SOCKET = "/run/planner-service/control.sock"
@@ -109,6 +110,8 @@ class PlannerConfig:
     turn_rate_dps: float = 12.0  # the vehicles' turn-rate limit (planning/flight.py)
     # (UAV, enemy) named in own[i].target: under auto the UAVs that keep their target.
     pins: tuple[tuple[str, str], ...] = ()
+    # The named scenario's no_fly: zones (every own UAV is held to them); empty: none.
+    no_fly: Airspace = field(default_factory=Airspace)
 
     def cycle_timeout_wall_s(self, dt_s: float, time_scale: float) -> float:
         """The wall-clock wait for a cycle's plan before the planning process is replaced."""
@@ -145,6 +148,18 @@ class WebConfig:
 
 
 @dataclass(frozen=True)
+class FenceConfig:
+    """When the daemon reads each vehicle's geofence (MAV_MISSION_TYPE_FENCE), wall seconds."""
+
+    # Neither autopilot tells a GCS that another one changed the fence in a form pymavlink
+    # 2.4.50 decodes (PX4's MISSION_CURRENT.fence_id is a newer extension), so it is re-read.
+    refresh_s: float = 30.0
+    retry_min_s: float = 1.0  # a failed read is retried after this, doubling each time
+    retry_max_s: float = 30.0
+    max_distance_km: float = 200.0  # a fence point further from the origin refuses the fence
+
+
+@dataclass(frozen=True)
 class Config:
     path: str
     identity: Identity
@@ -162,6 +177,7 @@ class Config:
     signing: Signing | None = None  # MAVLink 2 signing on every link (key read at load time)
     records: RecordsConfig | None = None  # flight records; None: none kept
     web: WebConfig | None = None  # the live map; None: not served
+    fence: FenceConfig = FenceConfig()  # reading the vehicles' geofences
 
     @property
     def home_at_seq0(self) -> bool:

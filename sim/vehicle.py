@@ -30,7 +30,7 @@ from sim.mission_items import RELATIVE_ALT_FRAMES, MissionItem
 from sim.mission_server import MissionResult, MissionServer, Partner
 from sim.profiles import Profile
 from sim.world import ACCEPTANCE_RADIUS_KM, OwnUav, Steering
-from swarm_common import flight_modes, geo
+from swarm_common import fence, flight_modes, geo
 from swarm_common.mavlink import (
     MAV_COMP_ID_ALL,
     MAV_COMP_ID_AUTOPILOT1,
@@ -43,6 +43,7 @@ from swarm_common.mavlink import (
 )
 from swarm_common.scenario import OwnSpec, Scenario
 from swarm_common.signing import Signing
+from swarm_common.zones import Airspace
 
 log = logging.getLogger(__name__)
 
@@ -95,6 +96,7 @@ class Vehicle:
         on_mission_result: Callable[[str, MissionResult], None],
         signing: Signing | None = None,
         on_mode_change: Callable[[str, ModeChange], None] | None = None,
+        on_fence_change: Callable[[str, tuple[Airspace, ...]], None] | None = None,
     ) -> None:
         self.uav = uav
         self.sysid = spec.sysid
@@ -140,11 +142,34 @@ class Vehicle:
             self._send,
             wall_clock,
             lambda r: on_mission_result(uav.id, r),
+            origin=self._origin,
+            on_fence=self._fence_changed,
         )
+        self._on_fence_change = on_fence_change
+        # What the stored fence holds this UAV to, kept for the referee's every tick.
+        self.fence_held: tuple[Airspace, ...] = ()
 
     @property
     def alive(self) -> bool:
         return self.uav.alive
+
+    # --- the geofence it holds ---------------------------------------------------------------
+
+    def fence_airspace(self) -> Airspace:
+        """The stored fence's zones in the local frame (km); empty without a fence. The server
+        only stores fences that read whole (MissionServer._commit_fence)."""
+        return fence.parse_fence(self.missions.fence, self._origin).airspace
+
+    def fence_airspaces(self) -> tuple[Airspace, ...]:
+        """What the fence holds this vehicle to, under its autopilot's inclusion rule
+        (swarm_common.fence.held_to): what a referee judges its flown track against."""
+        rule = fence.inclusion_rule_for(self._profile.autopilot)
+        return fence.held_to(self.fence_airspace(), rule)
+
+    def _fence_changed(self) -> None:
+        self.fence_held = self.fence_airspaces()
+        if self._on_fence_change is not None:
+            self._on_fence_change(self.uav.id, self.fence_held)
 
     # --- MissionTarget ------------------------------------------------------------------------
 
