@@ -35,6 +35,7 @@ from planner_service.mavlink.mission_client import (
     MissionTimeout,
 )
 from swarm_common import fence as fences
+from swarm_common.mavlink import mavlink2
 from swarm_common.scenario import GeoOrigin
 from swarm_common.zones import Airspace
 
@@ -55,6 +56,7 @@ class FenceCounters:
     changes: int = 0  # reads whose fence differed from the one held
     timeouts: int = 0
     rejected: int = 0  # the vehicle answered an error ACK
+    unsupported: int = 0  # it answered MAV_MISSION_UNSUPPORTED: it holds no fence
     invalid: int = 0  # the fence did not parse (swarm_common.fence.FenceError)
     errors: int = 0  # any other transfer failure
     yielded: int = 0  # reads abandoned for a mission upload waiting for the vehicle
@@ -139,7 +141,11 @@ class FenceWatch:
         except MissionTimeout as exc:
             return self._failed("timeout", str(exc))
         except MissionRejected as exc:
-            return self._failed("rejected", str(exc))
+            if exc.result != mavlink2.MAV_MISSION_UNSUPPORTED:
+                return self._failed("rejected", str(exc))
+            # A vehicle without fence support enforces no zone: known, none (counted).
+            self.counters.unsupported += 1
+            new = fences.parse_fence([], self.origin, self.settings.max_distance_km)
         except fences.FenceError as exc:
             return self._failed("invalid", str(exc))
         except MissionError as exc:

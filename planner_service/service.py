@@ -343,7 +343,9 @@ class Service:
         first_heard: float | None = None
         last_log = time.monotonic()
         wait_s = self.config.tracks.first_reports_wait_s / self.config.time_scale
-        while not stop.is_set() and not (self.tracks.all_heard() and self._fences_tried()):
+        # Not for the fences: a vehicle whose fence is still unknown is planned around and not
+        # commanded (FenceWatch), so the first plan need not wait on a read that may time out.
+        while not stop.is_set() and not self.tracks.all_heard():
             now = time.monotonic()
             if first_heard is None and self.tracks.own:
                 first_heard = now
@@ -369,12 +371,6 @@ class Service:
     def _autopilot(self, sysid: int) -> int | None:
         heard = self.link.systems.get(sysid)
         return None if heard is None else heard.autopilot
-
-    def _fences_tried(self) -> bool:
-        """Every vehicle's fence read, or tried once: the first plan waits for that too (a
-        vehicle whose fence is unknown is not commanded), within first_reports_wait_s."""
-        return all(w.known or w.counters.timeouts + w.counters.rejected + w.counters.invalid
-                   + w.counters.errors for w in self.fences.values())  # fmt: skip
 
     def _on_mission_current(self, msg: Message) -> None:
         if msg.get_type() != "MISSION_CURRENT":

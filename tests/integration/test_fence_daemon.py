@@ -144,6 +144,7 @@ class SilentVehicle:
         self.encoder = Encoder(sysid, 1)
         self.decoder = Decoder()
         self.answer = False
+        self.unsupported = False  # answer MISSION_ACK UNSUPPORTED: no fence support at all
         self.count = 0  # the MISSION_COUNT it answers
         self.requests = 0
 
@@ -163,7 +164,10 @@ class SilentVehicle:
                 for msg in self.decoder.decode(data):
                     if msg.get_type() == "MISSION_REQUEST_LIST":
                         self.requests += 1
-                        if self.answer:
+                        if self.unsupported:
+                            self.send(mavlink2.MAVLink_mission_ack_message(
+                                245, 190, mavlink2.MAV_MISSION_UNSUPPORTED, 1))  # fmt: skip
+                        elif self.answer:
                             count = mavlink2.MAVLink_mission_count_message(245, 190, self.count, 1)
                             self.send(count)
 
@@ -207,6 +211,37 @@ async def test_fence_read_timeout_is_counted_retried_and_shown(short_dir: Path) 
             await wait_for(lambda: watch.counters.timeouts > failed, 5.0)
             assert watch.state == "none" and watch.known
             await watch.stop()
+    finally:
+        await watch.stop()
+        fake.cancel()
+        await asyncio.gather(fake, return_exceptions=True)
+        vehicle.sock.close()
+        await link.aclose()
+
+
+async def test_a_vehicle_without_fence_support_holds_none() -> None:
+    """MAV_MISSION_UNSUPPORTED for the fence type (an autopilot built without fences): the
+    vehicle enforces no zone, so its fence is known to be empty (counted), not unknown; any
+    other refusal leaves it unknown."""
+    port = free_udp_port()
+    link = Link((Endpoint("udpin", "127.0.0.1", port),), Identity())
+    await link.open()
+    vehicle = SilentVehicle(port)
+    vehicle.unsupported = True
+    fake = asyncio.create_task(vehicle.run())
+    client = MissionClient(link, 7, 1, LinkConfig(Endpoint("udpin", "127.0.0.1", port), 0.3,
+                                                  0.2, 1))  # fmt: skip
+    watch = FenceWatch(
+        "UAV7", client, asyncio.Lock(), GeoOrigin(47.4, 8.5, 0.0), FenceConfig(),
+        heard=lambda: 7 in link.systems, autopilot=lambda: 12,
+    )  # fmt: skip
+    try:
+        with client:
+            watch.start()
+            await wait_for(lambda: watch.known, 5.0)
+            assert watch.state == "none" and watch.airspaces() == ()
+            s = watch.status(0.0)
+            assert s["unsupported"] == 1 and s["rejected"] == 0 and s["failures_in_row"] == 0
     finally:
         await watch.stop()
         fake.cancel()

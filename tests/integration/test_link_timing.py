@@ -40,7 +40,9 @@ WAYPOINTS = ((-9.0, -9.0), (-8.0, -8.0), (-7.0, -7.0), (0.0, 0.0))
 
 
 class Radio(asyncio.DatagramProtocol):
-    """The far side of the second link: one socket, an autopilot that never answers uploads."""
+    """The far side of the second link: one socket, an autopilot that never answers uploads.
+    It answers fence reads as one holding no fence does (MISSION_COUNT 0), since the daemon
+    commands no vehicle whose fence it has not read."""
 
     def __init__(self) -> None:
         self.decoder = Decoder()
@@ -55,6 +57,12 @@ class Radio(asyncio.DatagramProtocol):
         for m in self.decoder.decode(data):
             if m.get_type() == "MISSION_COUNT":
                 self.counts.setdefault(int(m.target_system), []).append(now)
+            fence = int(getattr(m, "mission_type", 0)) == mavlink2.MAV_MISSION_TYPE_FENCE
+            if m.get_type() == "MISSION_REQUEST_LIST" and fence and isinstance(addr[1], int):
+                count = mavlink2.MAVLink_mission_count_message(
+                    m.get_srcSystem(), m.get_srcComponent(), 0, mavlink2.MAV_MISSION_TYPE_FENCE
+                )
+                self.send(Encoder(int(m.target_system), int(m.target_component)), count, addr[1])
 
     def send(self, encoder: Encoder, msg: Message, port: int) -> None:
         assert self.transport is not None
@@ -107,6 +115,13 @@ async def hear_on(service: Service, radio: Radio, vehicle: Encoder, port: int, i
         await asyncio.sleep(0.05)
 
 
+async def fence_read(service: Service, uid: str, timeout_s: float = 10.0) -> None:
+    """Until the daemon has read ``uid``'s fence (it commands no vehicle before that)."""
+    async with asyncio.timeout(timeout_s):
+        while not service.fences[uid].known:
+            await asyncio.sleep(0.05)
+
+
 def check(what: str, counts: list[float], gave_up_s: float, timing: LinkConfig) -> None:
     """MISSION_COUNT and ``retries`` re-sends ``mission_timeout_s`` apart, then the give-up."""
     print(f"{what}: MISSION_COUNT every {intervals(counts)} s, gave up after {gave_up_s:.3f} s")
@@ -132,6 +147,7 @@ async def test_a_vehicle_uses_the_timing_of_the_link_it_is_heard_on(short_dir: P
     await service.start()
     try:
         await hear_on(service, radio, vehicle, ports[1], 1)
+        await fence_read(service, HEARD)
         slow_s, unheard_s = await asyncio.gather(
             unanswered_upload(service, HEARD), unanswered_upload(service, UNHEARD, "withheld")
         )
