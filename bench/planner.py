@@ -379,7 +379,8 @@ def polish(sub: Subproblem, x0: FloatArray, max_evals: int) -> Json:
     )
     cost, violation = sub.objective(np.asarray(res.x)[None])
     method = f"Nelder-Mead polish ({counter.points} evaluations) from the best feasible above"
-    return _candidate(method, float(cost[0]), float(violation[0]), np.asarray(res.x))
+    # violation is per tier, (N_TIERS, n): the candidate's total
+    return _candidate(method, float(cost[0]), float(np.sum(violation[:, 0])), np.asarray(res.x))
 
 
 def _candidate(method: str, cost: float, violation: float, x: FloatArray) -> Json:
