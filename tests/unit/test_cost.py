@@ -828,3 +828,46 @@ def test_escape_broad_phase_drops_only_enemies_that_add_nothing(paper):
         out.append(rows[terms.R_ESCAPE])
     assert out[1].any()
     np.testing.assert_array_equal(out[0], out[1])
+
+
+def _star(rng, convex: bool) -> PolygonZone:
+    n = int(rng.integers(5, 9))
+    angles = np.sort(rng.uniform(0.0, 2 * math.pi, n))
+    radii = np.full(n, 2.0) if convex else rng.uniform(0.6, 2.0, n)
+    return PolygonZone(tuple((float(2 * math.cos(a) * r / 2), float(2 * math.sin(a) * r / 2))
+                             for a, r in zip(angles, radii, strict=True)))  # fmt: skip
+
+
+@pytest.mark.parametrize("inclusion", [False, True])
+def test_the_polygon_measure_is_exact_outside_and_never_optimistic(inclusion):
+    """Random segments against random star polygons (convex and not): where the segment does
+    not cross the boundary the measure is the exact signed clearance (sampled every 1 m), and
+    where it crosses it says so (exclusion: δ <= 0; inclusion: ε >= 0), so a zero violation
+    always means the segment keeps the margin."""
+    from planner_service.planning import terms
+    from planner_service.planning.cost import pack_zones
+    from swarm_common.zones import clearance_at
+
+    rng = np.random.default_rng(17)
+    for trial in range(200):
+        ring = _star(rng, convex=bool(trial % 2))
+        zone = PolygonZone(ring.vertices_km, inclusion=inclusion)
+        _, edges = pack_zones((Airspace((zone,)),))
+        a, b = rng.uniform(-3, 3, 2), rng.uniform(-3, 3, 2)
+        sd, work = np.zeros(1), np.zeros((10, 1))
+        terms._polygon_measure(a[:1], a[1:], b[:1], b[1:], edges, 0, edges.shape[1], inclusion,
+                               sd, work)  # fmt: skip
+        f = np.linspace(0.0, 1.0, max(2, int(np.hypot(*(b - a)) * 1000) + 1))
+        clear = clearance_at(Airspace((zone,)), a[0] + f * (b[0] - a[0]), a[1] + f * (b[1] - a[1]))
+        crosses = clear.min() < 0 < clear.max()
+        if inclusion:  # ε: how far out the segment gets (negative: how far inside it stays)
+            if crosses:
+                assert sd[0] >= 0.0, trial
+            elif clear.min() > 0:  # wholly inside: exact
+                assert sd[0] == pytest.approx(-clear.min(), abs=2e-3), trial
+            else:  # wholly outside: at least as far out as its nearest point
+                assert sd[0] >= -clear.max() - 2e-3 > 0, trial
+        elif crosses or clear.max() < 0:
+            assert sd[0] <= 0.0, trial
+        else:  # wholly outside: the exact closest approach
+            assert sd[0] == pytest.approx(clear.min(), abs=2e-3), trial
