@@ -622,8 +622,8 @@ def zone_term(
                 hi_y = max(hi_y, max(ay[i, c], by[i, c]))
                 grow = max(grow, pad[i, v, c])
             grow = grow + margin + ZONE_NEAR_KM
-            box[0, i], box[1, i], box[2, i], box[3, i] = lo_x - grow, hi_x + grow, lo_y - grow, \
-                hi_y + grow
+            box[0, i], box[1, i] = lo_x - grow, hi_x + grow
+            box[2, i], box[3, i] = lo_y - grow, hi_y + grow
         for a in range(n_air):
             if applies[a, v] <= ZERO:
                 continue
@@ -701,9 +701,8 @@ def _polygon_measure(
     insideness (even-odd), and where AB crosses edges (the first and last crossing, s along AB);
     then one for M, the middle of the stretch inside (exclusion) or outside (inclusion)."""
     n = sd.shape[0]
-    d_seg, d_a, d_b, in_a, in_b, s_lo, s_hi = work[0], work[1], work[2], work[3], work[4], \
-        work[5], work[6]
-    d_m, in_m, crossed = work[7], work[8], work[9]
+    d_seg, d_a, d_b, in_a, in_b = work[0], work[1], work[2], work[3], work[4]
+    s_lo, s_hi, d_m, in_m, crossed = work[5], work[6], work[7], work[8], work[9]
     for c in range(n):
         d_seg[c], d_a[c], d_b[c], d_m[c] = BIG, BIG, BIG, BIG
         in_a[c], in_b[c], in_m[c], crossed[c] = ZERO, ZERO, ZERO, ZERO
