@@ -400,6 +400,7 @@ def _plot(scenario: Scenario, judgement: Any, path: Path) -> None:  # pragma: no
         judgement.min_separation_km,
         judgement.max_turn_deg,
         judgement.lost,
+        zone_clearance_km=judgement.zone_clearance_km,
     )
     report.plot_engagement(scenario, EngagementResult(verdict, [], judgement.tracks), path)
     print(f"plot written to {path}")

@@ -43,7 +43,7 @@ def engagement_text(s: dict[str, Any]) -> str:
         ),
         *([f"shot down (kill)   {', '.join(s['killed'])}"] if s.get("killed") else []),
         "violations         "
-        + ", ".join(f"{k} {v[k]}" for k in KINDS if k in v),
+        + ", ".join(f"{k} {v.get(k, 0)}" for k in KINDS if k in v or _held(k, s)),
         f"min threat dist    {s['min_threat_distance_km']:.3f} km",
         *([f"zone clearance     {_zones(s['zone_clearance_km'])}"]
           if s.get("zone_clearance_km") else []),
@@ -70,6 +70,12 @@ def engagement_text(s: dict[str, Any]) -> str:
 
 
 KINDS = ("threat", "separation", "yaw", "boundary", "no_fly")  # no_fly: only with zones
+
+
+def _held(kind: str, s: dict[str, Any]) -> bool:
+    """no_fly is shown wherever a zone was judged: a fence loaded mid-run and never entered
+    leaves the referee's (and the judge's) count out, but not its clearance."""
+    return kind == "no_fly" and bool(s.get("zone_clearance_km"))
 
 
 def _zones(clearance: dict[str, float]) -> str:

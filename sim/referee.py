@@ -44,7 +44,7 @@ from itertools import pairwise
 import numpy as np
 
 from sim.world import TICK_S, Aircraft, Event, OwnUav, World, wrap_pi
-from swarm_common.zones import Airspace, clearance_km, signed_distance
+from swarm_common.zones import Airspace, clearance_km, zone_clearance
 
 AirspacesOf = Callable[[str], tuple[Airspace, ...]]
 """The airspaces a UAV (by id) is held to now: the scenario's no-fly zones, its fence."""
@@ -291,8 +291,7 @@ class Referee:
             label = "no_fly" if airspace == self._no_fly else f"{uav.id}:airspace{k}"
             x, y = uav.x_km, uav.y_km
             for i, zone in enumerate(airspace.zones):
-                sd = signed_distance(zone, x, y)
-                clear = -sd if zone.inclusion else sd
+                clear = zone_clearance(zone, x, y)
                 name = f"{label}[{i}]"
                 self.zone_clearance_km[name] = min(self.zone_clearance_km.get(name, math.inf),
                                                    clear)  # fmt: skip

@@ -1,13 +1,14 @@
 """Ground-truth log: JSON lines, one record per line, flushed as it goes.
 
-Records (issue 3): first ``scenario`` (the rules and who is who), then ``state`` at every world tick
-(10 per sim second: position and paper-convention heading of every aircraft), and ``event`` records
-(strike, lost, mission_accepted, mission_rejected, mode, end). A ``strike`` names who
-struck whom: ``{"event":"strike","id":"UAV0","target":"ENEMY2"}``; a ``lost`` names what took
-it: ``"by"`` an enemy's id, or ``"kill"`` for a UAV shot down on command (``--kill``). An
-engagement is judged from this file, never from the planner's belief. ``mission_accepted``
-carries ``items``: the mission the vehicle now holds, [x_km, y_km] in the local frame
-(ArduPilot's home excluded), so that the plans are judged too (eq. 1-2).
+Records (issue 3): first ``scenario`` (the rules and who is who; ``no_fly``, when the scenario
+has zones: its airspace, ``{"zones":[..]}`` as in a ``fence`` event), then ``state`` at every
+world tick (10 per sim second: position and paper-convention heading of every aircraft), and
+``event`` records (strike, lost, mission_accepted, mission_rejected, mode, fence, end). A
+``strike`` names who struck whom: ``{"event":"strike","id":"UAV0","target":"ENEMY2"}``; a
+``lost`` names what took it: ``"by"`` an enemy's id, or ``"kill"`` for a UAV shot down on
+command (``--kill``). An engagement is judged from this file, never from the planner's belief.
+``mission_accepted`` carries ``items``: the mission the vehicle now holds, [x_km, y_km] in the
+local frame (ArduPilot's home excluded), so that the plans are judged too (eq. 1-2).
 
 Every own UAV starts in its mission mode; a ``mode`` event marks each change after that:
 ``{"type":"event","t":..,"event":"mode","id":"UAV1","mode":"LOITER","mission":false,
@@ -27,6 +28,7 @@ from __future__ import annotations
 import json
 import math
 from collections.abc import Sequence
+from dataclasses import asdict
 from pathlib import Path
 from typing import IO
 
@@ -60,6 +62,8 @@ class TruthLog:
                 "assignment": s.planner.assignment,  # auto: a target "" is the planner's
                 "own": [{"id": o.id, "sysid": o.sysid, "target": o.target} for o in s.own],
                 "enemies": [{"id": e.id, "sysid": e.sysid} for e in s.enemies],
+                # the scenario's no-fly zones (swarm_common.zones), local km; only if any
+                **({"no_fly": asdict(s.no_fly)} if s.no_fly else {}),
             }
         )
 

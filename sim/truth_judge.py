@@ -10,6 +10,16 @@ them: threat (eq. 5), separation (eq. 6), boundary (eq. 3) on the flown tracks, 
 plans: a ``mission_accepted`` whose items turn by more than ``max_yaw_deg`` between consecutive
 items, or have a leg shorter than ``min_segment_km`` (eq. 1-2), is one yaw violation.
 
+No-fly zones and geofences, as the referee judges them: at each tick a UAV is held to the
+scenario's ``no_fly`` airspace (from the scenario record, when it has zones) and to the airspaces
+of the last ``fence`` event of its vehicle (from the next tick on, as the SITL's referee asks
+``Vehicle.fence_held`` every tick). A ``no_fly`` episode (with its depth, ``worst``, and its start
+and end) while it is in an exclusion zone or outside the inclusions of one of them, one
+airspace's apart from another's (``no_fly``, or ``UAVn:airspaceK``: K the airspace's place among
+those the UAV is held to), and ``zone_clearance_km``: each zone's least clearance flown. As the
+referee's, ``violations`` has a ``no_fly`` count only where some UAV is held to an airspace (at
+the start, or once one is entered): a log without zones is judged as before.
+
 The sim's own events are read too, only to say whether judge and referee agree.
 """
 
@@ -23,11 +33,24 @@ from itertools import pairwise
 from pathlib import Path
 from typing import Any
 
+from swarm_common.zones import Airspace, airspace_from_dict, clearance_km, zone_clearance
+
 VIOLATION_KINDS = ("threat", "separation", "yaw", "boundary")
 YAW_TOLERANCE_DEG = 0.01
 """Truth headings are rounded to 1e-4 deg; a 25-tick window can gather 0.0025 deg of rounding.
 Mission items are logged to 1e-6 km: their turns are good to well under this."""
 SEGMENT_TOLERANCE_KM = 1e-4
+
+
+@dataclass
+class Episode:
+    """One stretch of a UAV in a zone it must not be in (kind ``no_fly``), as the referee's."""
+
+    kind: str
+    ids: tuple[str, ...]  # the UAV, the airspace's label
+    t_start: float
+    t_end: float | None = None  # None while it lasts (or when the engagement ended in it)
+    worst: float = 0.0  # deepest km into an exclusion zone, or out of the inclusions
 
 
 @dataclass
@@ -44,6 +67,10 @@ class Judgement:
     sim_outcome: str | None = None  # the referee's "end" event, for comparison
     sim_strike_time_s: dict[str, float] = field(default_factory=dict)
     tracks: dict[str, list[tuple[float, float, float]]] = field(default_factory=dict)
+    # As ``Verdict.zone_clearance_km``: per zone (``no_fly[i]``, ``UAV:airspaceK[i]``) the least
+    # clearance flown; empty when no UAV was held to an airspace.
+    zone_clearance_km: dict[str, float] = field(default_factory=dict)
+    episodes: list[Episode] = field(default_factory=list)  # the no_fly ones
 
     @property
     def agrees_with_sim(self) -> bool:
@@ -61,7 +88,23 @@ class Judgement:
             "min_threat_distance_km": round(self.min_threat_distance_km, 4),
             "min_separation_km": round(self.min_separation_km, 4),
             "max_turn_deg": round(self.max_turn_deg, 3),
+            **self._zones(),
         }
+
+    def _zones(self) -> dict[str, Any]:
+        """With zones (as ``simulate``'s summary): each one's least clearance, and the episodes."""
+        zones = self.zone_clearance_km
+        if not zones:
+            return {}
+        return {
+            "min_zone_km": round(min(zones.values()), 4),
+            "zone_clearance_km": {k: round(x, 4) for k, x in zones.items()},
+            "no_fly_episodes": [
+                {"kind": e.kind, "ids": list(e.ids), "t_start": e.t_start, "t_end": e.t_end,
+                 "worst": round(e.worst, 4)}
+                for e in self.episodes
+            ],
+        }  # fmt: skip
 
 
 @dataclass
@@ -100,6 +143,28 @@ class TruthJudge:
         )
         self._window = window
         self._headings: dict[str, deque[float]] = {}
+        self.no_fly = airspace_from_dict(scenario.get("no_fly") or {})
+        self.fence: dict[str, tuple[Airspace, ...]] = {}
+        self.zone_clearance: dict[str, float] = {}
+        self.episodes: list[Episode] = []
+        self._open: dict[tuple[str, str], Episode] = {}
+        if self.no_fly and self.own:  # as the referee: the kind is there when a UAV is held
+            self.violations["no_fly"] = 0
+
+    def set_fence(self, uav: str, airspaces: list[dict[str, Any]]) -> None:
+        """A ``fence`` event: the airspaces the vehicle holds the UAV to from the next tick on."""
+        self.fence[uav] = tuple(airspace_from_dict(a) for a in airspaces)
+
+    def kill(self, uav: str, t: float) -> None:
+        """A ``lost`` event ``by: kill``: as the referee's ``kill``, the wreck's episodes end."""
+        if self.outcome != "running":
+            return
+        for key in [k for k in self._open if k[0] == uav]:
+            self._close(key, t)
+
+    def airspaces_of(self, uav: str) -> tuple[Airspace, ...]:
+        """As the SITL's runner gives its referee: the scenario's zones, then the fence."""
+        return ((self.no_fly,) if self.no_fly else ()) + self.fence.get(uav, ())
 
     def first(self, st: _State) -> None:
         self._headings = {u: deque([st.heading_deg[u]], maxlen=self._window + 1) for u in self.own}
@@ -191,6 +256,7 @@ class TruthJudge:
                     self._flag(("threat", u, e), d < s["threat_radius_km"])
             x, y = st.pos[u]
             self._flag(("boundary", u), abs(x) > half or abs(y) > half)
+            self._zones(u, x, y, st.t)
             hist = self._headings[u]
             hist.append(st.heading_deg[u])
             turn = abs(sum(_wrap_deg(b - a) for a, b in pairwise(hist)))
@@ -200,6 +266,31 @@ class TruthJudge:
                 d = _dist(st.pos[a], st.pos[b])
                 self.min_sep = min(self.min_sep, d)
                 self._flag(("separation", a, b), d < s["min_separation_km"])
+
+    def _zones(self, u: str, x: float, y: float, t: float) -> None:
+        """The referee's ``_check_zones``: every airspace the UAV is held to now."""
+        for k, airspace in enumerate(self.airspaces_of(u)):
+            if not airspace:
+                continue
+            label = "no_fly" if airspace == self.no_fly else f"{u}:airspace{k}"
+            for i, zone in enumerate(airspace.zones):
+                name = f"{label}[{i}]"
+                self.zone_clearance[name] = min(self.zone_clearance.get(name, math.inf),
+                                                zone_clearance(zone, x, y))  # fmt: skip
+            allowed_by = clearance_km(airspace, x, y)
+            key = (u, label)
+            episode = self._open.get(key)
+            if allowed_by < 0.0 and episode is None:
+                self.violations["no_fly"] = self.violations.get("no_fly", 0) + 1
+                episode = self._open[key] = Episode("no_fly", key, round(t, 3), None, -allowed_by)
+                self.episodes.append(episode)
+            elif allowed_by < 0.0 and episode is not None:
+                episode.worst = max(episode.worst, -allowed_by)
+            elif episode is not None:
+                self._close(key, t)
+
+    def _close(self, key: tuple[str, str], t: float) -> None:
+        self._open.pop(key).t_end = round(t, 3)
 
 
 def judge_truth(path: str | Path) -> Judgement:
@@ -235,6 +326,11 @@ def judge_truth(path: str | Path) -> Judgement:
                     judge.judge(st)
             elif kind == "event" and rec.get("event") == "mission_accepted" and judge is not None:
                 judge.plan(rec.get("items", []))
+            elif kind == "event" and rec.get("event") == "fence" and judge is not None:
+                judge.set_fence(rec["id"], rec.get("airspaces") or [])
+            elif kind == "event" and rec.get("event") == "lost" and rec.get("by") == "kill":
+                if judge is not None:
+                    judge.kill(rec["id"], float(rec["t"]))
             elif kind == "event" and rec.get("event") == "end":
                 sim_outcome = rec.get("outcome")
             elif kind == "event" and rec.get("event") == "strike":
@@ -254,6 +350,8 @@ def judge_truth(path: str | Path) -> Judgement:
         sim_outcome=sim_outcome,
         sim_strike_time_s=sim_strikes,
         tracks=tracks,
+        zone_clearance_km=judge.zone_clearance,
+        episodes=judge.episodes,
     )
 
 

@@ -12,7 +12,9 @@ at least one of them.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -52,6 +54,21 @@ class Airspace:
         return bool(self.zones)
 
 
+def airspace_from_dict(d: Mapping[str, Any]) -> Airspace:
+    """The inverse of ``dataclasses.asdict`` on an Airspace (as the truth log writes them):
+    a zone with ``radius_km`` is a circle, one with ``vertices_km`` a polygon."""
+    zones: list[Zone] = []
+    for z in d.get("zones", ()):
+        inclusion = bool(z.get("inclusion", False))
+        if "radius_km" in z:
+            zones.append(CircleZone(float(z["x_km"]), float(z["y_km"]), float(z["radius_km"]),
+                                    inclusion))  # fmt: skip
+        else:
+            vertices = tuple((float(x), float(y)) for x, y in z["vertices_km"])
+            zones.append(PolygonZone(vertices, inclusion))
+    return Airspace(tuple(zones))
+
+
 # -- plain geometry on the zones (the scenario's checks, the referee, aim points) -------------
 # The planner's cost has its own compiled form of the same measures (planning/terms.zone_term);
 # these are for one point at a time, in float64.
@@ -89,6 +106,13 @@ def signed_distance(zone: Zone, x: float, y: float) -> float:
         return math.hypot(x - zone.x_km, y - zone.y_km) - zone.radius_km
     d = min(_segment_distance(x, y, *a, *b) for a, b in polygon_edges(zone.vertices_km))
     return -d if inside_polygon(zone.vertices_km, x, y) else d
+
+
+def zone_clearance(zone: Zone, x: float, y: float) -> float:
+    """km (x, y) keeps clear of one zone: outside an exclusion, inside an inclusion (negative:
+    the wrong side of its boundary, by that much)."""
+    sd = signed_distance(zone, x, y)
+    return -sd if zone.inclusion else sd
 
 
 def clearance_km(airspace: Airspace, x: float, y: float) -> float:

@@ -309,7 +309,8 @@ async def test_planned_and_flown_stay_inside_the_fence(short_dir: Path) -> None:
 
     service = Service(replace(config, fence=FAST), control=False)
     outs = (OutAddress("127.0.0.1", port), OutAddress("127.0.0.1", mp_port))
-    sim = Sim(SimConfig(scenario, outs, PROFILES["px4"], speed=speed, seed=1))
+    truth = short_dir / "truth.jsonl"
+    sim = Sim(SimConfig(scenario, outs, PROFILES["px4"], speed=speed, seed=1, truth_path=truth))
     stop = asyncio.Event()
     tasks: list[asyncio.Task[None]] = []
     flown: dict[str, list[tuple[float, float]]] = {v.uav.id: [] for v in sim.vehicles}
@@ -359,6 +360,14 @@ async def test_planned_and_flown_stay_inside_the_fence(short_dir: Path) -> None:
     assert min(clearances.values()) >= 0.0, clearances
     # The planner did have to turn UAV0 off its straight line through the zone.
     assert any(abs(x - y) > 0.5 for x, y in flown["UAV0"])
+    # And the judge, from the truth log's fence events alone, finds the same.
+    from sim.truth_judge import judge_truth
+
+    judged = judge_truth(truth)
+    assert judged.violations == sim.referee.violations and not judged.episodes
+    assert judged.zone_clearance_km.keys() == clearances.keys()
+    for zone, clear in clearances.items():
+        assert judged.zone_clearance_km[zone] == pytest.approx(clear, abs=1e-5), zone
 
 
 async def test_a_vehicle_that_lost_its_mission_has_its_fence_read_again(short_dir: Path) -> None:

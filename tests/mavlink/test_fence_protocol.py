@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+from pathlib import Path
 
 import pytest
 from conftest import running_sim
@@ -215,3 +216,39 @@ async def test_the_referee_judges_the_track_against_the_fence(paper: Scenario) -
         assert episodes and {e.ids[0] for e in episodes} == {"UAV0"}
         assert sim.referee.violations.get("no_fly", 0) >= 1
         assert any(k.startswith("UAV0:airspace0") for k in sim.referee.zone_clearance_km)
+
+
+async def test_the_truth_judge_agrees_with_the_referee_on_a_fence(
+    paper: Scenario, tmp_path: Path
+) -> None:
+    """The same exclusion circle, loaded once the run is under way: the judge, from the truth
+    log alone, finds the referee's no_fly episode (from the tick after the fence event) and
+    the same clearance; UAV1, never fenced, is held to nothing."""
+    from sim.truth_judge import judge_truth
+
+    truth = tmp_path / "t.jsonl"
+    async with running_sim(paper, "px4", speed=4, truth_path=truth) as (sim, gcs):
+        for _ in range(3):
+            await gcs.expect("GLOBAL_POSITION_INT", src=UAV)
+        u0 = sim.vehicles[0].uav
+        around = Airspace((CircleZone(u0.x_km, u0.y_km, 3.0),))
+        items = to_messages(fence_items(around, paper.origin))
+        assert await gcs.upload(UAV, items, mission_type=FENCE) == mavlink2.MAV_MISSION_ACCEPTED
+        for _ in range(3):
+            await gcs.expect("GLOBAL_POSITION_INT", src=UAV)
+    v = sim.referee.verdict()
+    j = judge_truth(truth)
+    import json
+
+    records = [json.loads(line) for line in truth.read_text().splitlines()]
+    loaded = next(r["t"] for r in records if r.get("event") == "fence")
+    assert j.outcome == v.outcome and j.engagement_time_s == v.engagement_time_s
+    assert j.violations == v.violations and v.violations["no_fly"] == 1
+    referee_episodes = [(e.ids, e.t_start, e.t_end) for e in v.episodes if e.kind == "no_fly"]
+    assert [(e.ids, e.t_start, e.t_end) for e in j.episodes] == referee_episodes
+    assert j.episodes[0].ids == ("UAV0", "UAV0:airspace0") and loaded > 0.0
+    assert j.episodes[0].t_start == pytest.approx(loaded + 0.1)  # held from the next tick
+    assert j.episodes[0].worst == pytest.approx(v.episodes[-1].worst, abs=1e-5)
+    assert j.zone_clearance_km.keys() == v.zone_clearance_km.keys() == {"UAV0:airspace0[0]"}
+    assert j.zone_clearance_km["UAV0:airspace0[0]"] == pytest.approx(
+        v.zone_clearance_km["UAV0:airspace0[0]"], abs=1e-5)  # fmt: skip

@@ -59,3 +59,21 @@ def test_subproblems_keep_their_uavs_zones():
     assert breakdown(part_b, straight[1:]).violations["zone"] == 0
     bare = build_problem(Snapshot(0.0, (b,), snap.enemies), [b], Rules(), params, 0.2, 10.0)
     assert bare.airspaces == ()
+
+
+def test_an_airspace_comes_back_from_its_json_record() -> None:
+    """``airspace_from_dict``: what the truth log writes (``asdict``, through JSON) reads back
+    equal, circles and polygons, inclusions and exclusions (the judge compares airspaces)."""
+    import dataclasses
+    import json
+
+    from swarm_common.zones import airspace_from_dict, zone_clearance
+
+    airspace = Airspace((PolygonZone(((-9.0, -9.0), (9.0, -9.0), (0.0, 9.5)), inclusion=True),
+                         CircleZone(1.5, -2.25, 0.8)))  # fmt: skip
+    record = json.loads(json.dumps(dataclasses.asdict(airspace)))
+    assert airspace_from_dict(record) == airspace
+    assert airspace_from_dict({"zones": []}) == Airspace() and not airspace_from_dict({})
+    inside, outside = airspace.zones
+    assert zone_clearance(inside, 0.0, 0.0) > 0.0 > zone_clearance(inside, 0.0, 9.8)
+    assert zone_clearance(outside, 1.5, -2.25) == -0.8
