@@ -20,6 +20,10 @@ those the UAV is held to), and ``zone_clearance_km``: each zone's least clearanc
 referee's, ``violations`` has a ``no_fly`` count only where some UAV is held to an airspace (at
 the start, or once one is entered): a log without zones is judged as before.
 
+A tick is judged with the UAVs that flew at the one before, less those shot down on command at
+it (a ``lost`` event ``by: kill``, which the referee applies before it judges): in the SITL a UAV
+lost to a missile is already down in the state of the tick it was lost at.
+
 The sim's own events are read too, only to say whether judge and referee agree.
 """
 
@@ -148,6 +152,8 @@ class TruthJudge:
         self.zone_clearance: dict[str, float] = {}
         self.episodes: list[Episode] = []
         self._open: dict[tuple[str, str], Episode] = {}
+        self._alive: dict[str, bool] = {}
+        self.killed: set[str] = set()  # shot down on command (``lost`` ``by: kill``)
         if self.no_fly and self.own:  # as the referee: the kind is there when a UAV is held
             self.violations["no_fly"] = 0
 
@@ -159,6 +165,7 @@ class TruthJudge:
         """A ``lost`` event ``by: kill``: as the referee's ``kill``, the wreck's episodes end."""
         if self.outcome != "running":
             return
+        self.killed.add(uav)
         for key in [k for k in self._open if k[0] == uav]:
             self._close(key, t)
 
@@ -168,13 +175,22 @@ class TruthJudge:
 
     def first(self, st: _State) -> None:
         self._headings = {u: deque([st.heading_deg[u]], maxlen=self._window + 1) for u in self.own}
+        self._alive = dict(st.alive)
+
+    def _flying(self, st: _State) -> list[str]:
+        """The UAVs the referee judged at this tick: those flying at the last one, less those
+        shot down on command now (a kill comes before the referee's judgement, a loss after
+        it: a UAV lost at this tick is already down in its state, and was judged flying)."""
+        flying = [u for u in self.own if self._alive.get(u, True) and u not in self.killed]
+        self._alive = dict(st.alive)
+        return flying
 
     def judge(self, st: _State) -> None:
         if self.outcome != "running":
             return
         s, t = self.s, st.t
         self.t = t
-        flying = [u for u in self.own if st.alive.get(u, True)]
+        flying = self._flying(st)
         for u in flying:
             tgt = self._hunted(u, st)
             if tgt is None or u in self.done or tgt in self.struck:
@@ -193,7 +209,7 @@ class TruthJudge:
                 ):
                     self.lost.append(u)
                     break
-        self._constraints(st)
+        self._constraints(st, flying)
         if self.lost:
             self._end("lost", t)
         elif self._all_struck():
@@ -242,10 +258,9 @@ class TruthJudge:
         ):
             self.violations["yaw"] += 1
 
-    def _constraints(self, st: _State) -> None:
+    def _constraints(self, st: _State, flying: list[str]) -> None:
         s = self.s
         half = s["area_half_width_km"]
-        flying = [u for u in self.own if st.alive.get(u, True)]
         for u in flying:
             for e in self.enemies:
                 # Under auto a UAV with no named target hunts them all (_hunted).

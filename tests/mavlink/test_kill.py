@@ -50,3 +50,33 @@ async def test_killed_uav_stops_reporting_and_the_truth_says_lost(paper, tmp_pat
     last = [r for r in records if r["type"] == "state"][-1]
     uav1 = next(a for a in last["aircraft"] if a["id"] == "UAV1")
     assert uav1["alive"] is False
+
+
+async def test_the_truth_judge_agrees_on_losses_and_kills_through_the_sitl(paper, tmp_path: Path):
+    """No planner, fast: UAV1 shot down at 2 s inside a fence that holds it from the start, the
+    others fly straight on into the enemies' missiles. In the SITL a lost UAV is already down
+    in the state of the tick it was lost at (and a killed one in the tick of its kill): the
+    judge, from the truth log alone, still finds the referee's losses and its episode."""
+    from dataclasses import replace
+
+    from sim.truth_judge import judge_truth
+    from swarm_common.zones import Airspace, CircleZone
+
+    truth = tmp_path / "truth.jsonl"
+    u1 = paper.own[1]
+    scenario = replace(paper, no_fly=Airspace((CircleZone(u1.x_km, u1.y_km, 0.5),)))
+    async with running_sim(scenario, speed=20, truth_path=truth, kills=(Kill(2, 2.0),)) as (
+        sim,
+        _,
+    ):
+        deadline = time.monotonic() + 20.0
+        while not sim.referee.ended:
+            assert time.monotonic() < deadline, "the engagement did not end"
+            await asyncio.sleep(0.05)
+    v, j = sim.referee.verdict(), judge_truth(truth)
+    assert v.outcome == "lost" and v.killed == ["UAV1"] and "UAV1" not in v.lost
+    assert (j.outcome, j.engagement_time_s, j.lost) == (v.outcome, v.engagement_time_s, v.lost)
+    assert j.agrees_with_sim and j.violations == v.violations
+    referee_episodes = [(e.ids, e.t_start, e.t_end) for e in v.episodes if e.kind == "no_fly"]
+    assert [(e.ids, e.t_start, e.t_end) for e in j.episodes] == referee_episodes
+    assert referee_episodes[0][0] == ("UAV1", "no_fly") and referee_episodes[0][2] == 2.0
