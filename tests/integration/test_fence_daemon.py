@@ -5,7 +5,9 @@ backoff, and shown in status, and a vehicle whose fence was never read is not co
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import socket
+from collections.abc import AsyncIterator
 from pathlib import Path
 
 import pytest
@@ -172,15 +174,21 @@ class SilentVehicle:
                             self.send(count)
 
 
-async def test_fence_read_timeout_is_counted_retried_and_shown(short_dir: Path) -> None:
+@contextlib.asynccontextmanager
+async def watched_vehicle(
+    settings: FenceConfig, mission_timeout_s: float, **behaviour: object
+) -> AsyncIterator[tuple[SilentVehicle, FenceWatch]]:
+    """A FenceWatch on a SilentVehicle (``behaviour``: its attributes) over a real link, all
+    stopped and closed on the way out."""
     port = free_udp_port()
     link = Link((Endpoint("udpin", "127.0.0.1", port),), Identity())
     await link.open()
     vehicle = SilentVehicle(port)
+    for name, value in behaviour.items():
+        setattr(vehicle, name, value)
     fake = asyncio.create_task(vehicle.run())
-    timing = LinkConfig(Endpoint("udpin", "127.0.0.1", port), 0.15, 0.1, 1)
+    timing = LinkConfig(Endpoint("udpin", "127.0.0.1", port), mission_timeout_s, 0.1, 1)
     client = MissionClient(link, 7, 1, timing)
-    settings = FenceConfig(refresh_s=0.5, retry_min_s=0.2, retry_max_s=0.4)
     watch = FenceWatch(
         "UAV7", client, asyncio.Lock(), GeoOrigin(47.4, 8.5, 0.0), settings,
         heard=lambda: 7 in link.systems, autopilot=lambda: 12,
@@ -188,66 +196,51 @@ async def test_fence_read_timeout_is_counted_retried_and_shown(short_dir: Path) 
     try:
         with client:
             watch.start()
-            await wait_for(lambda: watch.counters.timeouts >= 3, 10.0)
-            assert watch.state == "unknown" and not watch.known and watch.airspaces() == ()
-            s = watch.status(0.0)
-            assert s["state"] == "unknown" and s["age_s"] is None and s["failures_in_row"] >= 3
-            assert "timeout" in s["last_error"]
-            assert vehicle.requests >= 2 * 3  # each read: the request and its one retry
-            text = "\n".join(fence_lines({watch.uav_id: watch.status(0.0)}))
-            assert "UAV7     unknown (not commanded until read), never read" in text
-            vehicle.answer = True
-            await wait_for(lambda: watch.state == "none", 5.0)
-            assert watch.counters.reads >= 1
-            # A count no autopilot stores is refused unread (no 60000 requests); fence kept.
-            vehicle.count = 60000
-            errors = watch.counters.errors
-            await wait_for(lambda: watch.counters.errors > errors, 5.0)
-            assert watch.state == "none" and "MISSION_COUNT 60000" in watch.last_error
-            vehicle.count = 0
-            # Silent again: the read fails, the last fence read is kept.
-            vehicle.answer = False
-            failed = watch.counters.timeouts
-            await wait_for(lambda: watch.counters.timeouts > failed, 5.0)
-            assert watch.state == "none" and watch.known
-            await watch.stop()
+            yield vehicle, watch
     finally:
         await watch.stop()
         fake.cancel()
         await asyncio.gather(fake, return_exceptions=True)
         vehicle.sock.close()
         await link.aclose()
+
+
+async def test_fence_read_timeout_is_counted_retried_and_shown() -> None:
+    settings = FenceConfig(refresh_s=0.5, retry_min_s=0.2, retry_max_s=0.4)
+    async with watched_vehicle(settings, 0.15) as (vehicle, watch):
+        await wait_for(lambda: watch.counters.timeouts >= 3, 10.0)
+        assert watch.state == "unknown" and not watch.known and watch.airspaces() == ()
+        s = watch.status(0.0)
+        assert s["state"] == "unknown" and s["age_s"] is None and s["failures_in_row"] >= 3
+        assert "timeout" in s["last_error"]
+        assert vehicle.requests >= 2 * 3  # each read: the request and its one retry
+        text = "\n".join(fence_lines({watch.uav_id: watch.status(0.0)}))
+        assert "UAV7     unknown (not commanded until read), never read" in text
+        vehicle.answer = True
+        await wait_for(lambda: watch.state == "none", 5.0)
+        assert watch.counters.reads >= 1
+        # A count no autopilot stores is refused unread (no 60000 requests); fence kept.
+        vehicle.count = 60000
+        errors = watch.counters.errors
+        await wait_for(lambda: watch.counters.errors > errors, 5.0)
+        assert watch.state == "none" and "MISSION_COUNT 60000" in watch.last_error
+        vehicle.count = 0
+        # Silent again: the read fails, the last fence read is kept.
+        vehicle.answer = False
+        failed = watch.counters.timeouts
+        await wait_for(lambda: watch.counters.timeouts > failed, 5.0)
+        assert watch.state == "none" and watch.known
 
 
 async def test_a_vehicle_without_fence_support_holds_none() -> None:
     """MAV_MISSION_UNSUPPORTED for the fence type (an autopilot built without fences): the
     vehicle enforces no zone, so its fence is known to be empty (counted), not unknown; any
     other refusal leaves it unknown."""
-    port = free_udp_port()
-    link = Link((Endpoint("udpin", "127.0.0.1", port),), Identity())
-    await link.open()
-    vehicle = SilentVehicle(port)
-    vehicle.unsupported = True
-    fake = asyncio.create_task(vehicle.run())
-    client = MissionClient(link, 7, 1, LinkConfig(Endpoint("udpin", "127.0.0.1", port), 0.3,
-                                                  0.2, 1))  # fmt: skip
-    watch = FenceWatch(
-        "UAV7", client, asyncio.Lock(), GeoOrigin(47.4, 8.5, 0.0), FenceConfig(),
-        heard=lambda: 7 in link.systems, autopilot=lambda: 12,
-    )  # fmt: skip
-    try:
-        with client:
-            watch.start()
-            await wait_for(lambda: watch.known, 5.0)
-            assert watch.state == "none" and watch.airspaces() == ()
-            s = watch.status(0.0)
-            assert s["unsupported"] == 1 and s["rejected"] == 0 and s["failures_in_row"] == 0
-    finally:
-        await watch.stop()
-        fake.cancel()
-        await asyncio.gather(fake, return_exceptions=True)
-        vehicle.sock.close()
-        await link.aclose()
+    async with watched_vehicle(FenceConfig(), 0.3, unsupported=True) as (_, watch):
+        await wait_for(lambda: watch.known, 5.0)
+        assert watch.state == "none" and watch.airspaces() == ()
+        s = watch.status(0.0)
+        assert s["unsupported"] == 1 and s["rejected"] == 0 and s["failures_in_row"] == 0
 
 
 async def test_a_fence_read_gives_way_to_a_waiting_upload(short_dir: Path) -> None:
