@@ -16,6 +16,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import json
+import signal
 import socket
 import sys
 import tempfile
@@ -214,6 +215,15 @@ class TruthTail:
                 self.t = float(json.loads(line)["t"])
 
 
+def _on_signals(*signals: int) -> asyncio.Event:
+    """An event set by any of ``signals`` (the running loop's handlers)."""
+    event = asyncio.Event()
+    loop = asyncio.get_running_loop()
+    for sig in signals:
+        loop.add_signal_handler(sig, event.set)
+    return event
+
+
 async def run_demo(options: DemoOptions) -> dict[str, Any]:
     scenario = load_scenario(options.scenario)
     with tempfile.TemporaryDirectory(prefix="planner-demo-") as tmp:
@@ -261,6 +271,10 @@ async def run_demo(options: DemoOptions) -> dict[str, Any]:
             extra += ["--signing-key", str(key_file)]
         if options.records is not None:
             config = replace(config, records=RecordsConfig(options.records))
+        # Ctrl-C or SIGTERM ends the run like the referee would: the SITL is stopped and the
+        # summary printed. Installed here, not inherited: a shell starts background jobs with
+        # SIGINT ignored, and a demo that then runs on leaves its SITL behind when killed.
+        interrupted = _on_signals(signal.SIGINT, signal.SIGTERM)
         # The daemon first: its planner processes take seconds to start and warm up, and the
         # vehicles would fly on without a mission (at the sim's speed-up) meanwhile.
         service = Service(config, on_cycle=progress)
@@ -282,6 +296,9 @@ async def run_demo(options: DemoOptions) -> dict[str, Any]:
             while tail.end is None:
                 await asyncio.sleep(0.2)
                 tail.poll()
+                if interrupted.is_set():
+                    stopped_by = "interrupted"
+                    break
                 if sitl.proc.returncode is not None or runner.done():
                     stopped_by = "sim exited" if sitl.proc.returncode is not None else "daemon"
                     break
@@ -294,11 +311,15 @@ async def run_demo(options: DemoOptions) -> dict[str, Any]:
             loop_block = service.probe.max_block_ms
             link_status = service.status()
         finally:
-            if live_map is not None:
-                await live_map.stop()
-            await service.stop()
-            if sitl is not None:
-                await sitl.stop()
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                asyncio.get_running_loop().remove_signal_handler(sig)
+            try:
+                if live_map is not None:
+                    await live_map.stop()
+                await service.stop()
+            finally:
+                if sitl is not None:
+                    await sitl.stop()
         summary = _summary(options, scenario, truth, cycles, loop_block, stopped_by, algo)
         summary.update(_reliability(options, link_status))
         if link_status.get("records") is not None:
