@@ -16,7 +16,7 @@ from planner_service.planning.decompose import (
 )
 from planner_service.planning.firefly import FireflyOptimizer, FireflySettings
 from planner_service.planning.rhc import RhcPlanner, build_problem
-from tests.unit.test_cost import problem
+from tests.unit.horizon import problem
 
 
 def planner(scenario, area_km, seed=3, **kw):

@@ -9,7 +9,7 @@ import pytest
 
 from planner_service.planning.cost import breakdown
 from planner_service.planning.problem import TIER_ESCAPE, TIER_SEPARATION, TIER_THREAT
-from tests.unit.test_cost import LIMITS, problem
+from tests.unit.horizon import LIMITS, problem
 
 D_MIN, MARGIN = 1.0, 0.3
 

@@ -19,7 +19,7 @@ from planner_service.planning.problem import TIER_SEPARATION
 from planner_service.planning.rhc import RhcPlanner
 from planner_service.planning.snapshot import EnemyState, OwnState, Snapshot
 from swarm_common.scenario import Scenario
-from tests.unit.test_cost import problem
+from tests.unit.horizon import problem
 
 HALF_WIDTH_KM = 19.613
 OWN = (
