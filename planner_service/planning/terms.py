@@ -239,9 +239,9 @@ def disc_term(
                         rows[R_MISSILE, g, c] += max(missile - dist[c], ZERO)
                 if keepout > ZERO:
                     for c in range(n):
-                        hard = max(keepout - band - dist[c], ZERO)
+                        hard, soft = _shortfall(keepout, band, dist[c])
                         rows[R_KEEPOUT, g, c] += hard
-                        rows[R_SEPARATION_BAND, g, c] += max(keepout - dist[c], ZERO) - hard
+                        rows[R_SEPARATION_BAND, g, c] += soft
                         clear = dist[c] - keepout + min_sep
                         rows[R_MIN_SEPARATION, g, c] = min(rows[R_MIN_SEPARATION, g, c], clear)
                 if threat <= ZERO:
@@ -411,15 +411,23 @@ def separation_term(
 
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
+def _shortfall(limit: float, band: float, clear: float) -> tuple[float, float]:
+    """How far ``clear`` falls short of ``limit``, split at limit - band (the hard d_min):
+    (inside it, inside the band above it)."""
+    hard = max(limit - band - clear, ZERO)
+    return hard, max(limit - clear, ZERO) - hard
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
 def _close_pair(
     nearest: FloatArray, min_sep: float, band: float, g: int, rows: FloatArray
 ) -> None:
-    """A pair's violation split at the hard d_min = min_sep - band: inside it in the separation
+    """A pair's violation split at the hard d_min (``_shortfall``): inside it in the separation
     tier, the band above it a tier lower (with the threat radii and the area)."""
     for c in range(nearest.shape[0]):
-        hard = max(min_sep - band - nearest[c], ZERO)
+        hard, soft = _shortfall(min_sep, band, nearest[c])
         rows[R_SEPARATION, g, c] += hard
-        rows[R_SEPARATION_BAND, g, c] += max(min_sep - nearest[c], ZERO) - hard
+        rows[R_SEPARATION_BAND, g, c] += soft
         rows[R_MIN_SEPARATION, g, c] = min(rows[R_MIN_SEPARATION, g, c], nearest[c])
 
 
