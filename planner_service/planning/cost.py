@@ -195,8 +195,8 @@ def evaluate_rows(
         same_index_separation_term(vx, vy, uav, pairs, k, group, rows, nearest)
         pairs = pairs[:0]
     piece_lines(clear_x, clear_y, clear_dur, clear_t0, lines)
-    separation_term(lines, clear_dur, clear_t0, clear_pad, pairs, fixed_pairs, fixed_lines, k,
-                    group, rows, nearest)  # fmt: skip
+    separation_term(lines, clear_dur, clear_t0, clear_pad, judged, pairs, fixed_pairs,
+                    fixed_lines, k, group, rows, nearest)  # fmt: skip
     spacing_term(vx, vy, uav, spacing_pairs, k, group, rows)
     yaw_term(vx, vy, uav, k, group, rows)
     segment_term(vx, vy, dur, uav, k, group, rows)
@@ -344,6 +344,7 @@ def scalars(p: HorizonProblem) -> FloatArray:
     k[flight.K_AFTER_STRIKE] = p.escape_s
     k[flight.K_SEPARATION_MARGIN] = lim.separation_margin_km
     k[flight.K_ZONE_MARGIN] = p.zone_margin_km
+    k[flight.K_PAIR_AFTER_STRIKE] = p.pair_after_strike_s
     (k[flight.K_W_YAW], k[flight.K_W_LENGTH], k[flight.K_W_THREAT], k[flight.K_W_SEPARATION]) = (
         p.weights
     )

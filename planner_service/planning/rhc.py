@@ -162,6 +162,13 @@ def escape_time_s(params: PlannerParams, turn_rate_dps: float) -> float:
     return params.escape_s if params.escape_s is not None else 180.0 / turn_rate_dps
 
 
+def pair_after_strike_s(params: PlannerParams, turn_rate_dps: float) -> float:
+    """How long after its strike a UAV's separation from the others is still judged on its
+    plan: it flies on for a cycle before the next plan, which holds it with the others in view,
+    and that plan's quarter turn takes it off the approach it may share with them."""
+    return params.dt_s + 90.0 / turn_rate_dps
+
+
 def build_problem(
     snapshot: Snapshot,
     planned: list[OwnState],
@@ -209,6 +216,7 @@ def build_problem(
         threat_lookahead_s=params.threat_lookahead_s,
         offset_bound_km=params.offset_bound_km,
         escape_s=escape_time_s(params, rate),
+        pair_after_strike_s=pair_after_strike_s(params, rate),
         fixed=tuple(_fixed_track(u) for u in others if u.loiter is None),
         precision=params.precision,
         strike_target=np.array(

@@ -30,11 +30,13 @@ from planner_service.planning.equal_step import FloatArray
 from planner_service.planning.flight import (
     BIG,
     HALF,
+    K_AFTER_STRIKE,
     K_HALF_WIDTH,
     K_HORIZON,
     K_MAX_YAW,
     K_MIN_SEGMENT,
     K_MIN_SEPARATION,
+    K_PAIR_AFTER_STRIKE,
     K_RADIUS,
     K_SEPARATION_MARGIN,
     K_SPEED,
@@ -333,6 +335,7 @@ def separation_term(
     dur: FloatArray,
     t0: FloatArray,
     pad: FloatArray,
+    judged: FloatArray,  # (N, n): the strike + escape_s (``flight``), or BIG
     pairs: np.ndarray,
     fixed_pairs: np.ndarray,
     fixed_lines: FloatArray,
@@ -345,9 +348,19 @@ def separation_term(
     pieces flown at a common time, the closed-form CPA of two straight lines (BlueSky's
     state-based detector: t_cpa = -(r · v) / |v|², clamped to the common window), less the
     pieces' pads. Planned UAVs against each other and against the fixed tracks. The pieces are
-    the clearance pieces (``flight.turn_chords``: a wide turn onto the plan as four chords)."""
+    the clearance pieces (``flight.turn_chords``: a wide turn onto the plan as four chords).
+
+    A pair is judged only while both fly their plans: up to the earlier strike plus
+    ``pair_after_strike_s`` (K_PAIR_AFTER_STRIKE; a fixed track, up to the planned UAV's). A UAV
+    whose strike is done is planned to a holding point from the next cycle on, with the others
+    in view, so the rest of its polyline, which runs on through its target, is never flown. The
+    discs keep the longer escape_s after the strike, since enemies do not give way. Judged to
+    the end, two hunters of one target kept clear of each other's paths beyond the strike that
+    ends both hunts, and looped away from it (``docs/reliability.md``)."""
     n_pieces, n_uavs, n = dur.shape
     horizon, min_sep, band = k[K_HORIZON], k[K_MIN_SEPARATION], k[K_SEPARATION_MARGIN]
+    # When a pair stops counting, per UAV and candidate: BIG for one that does not strike.
+    until = np.minimum(judged - k[K_AFTER_STRIKE] + k[K_PAIR_AFTER_STRIKE], judged)
     # When each piece starts at the earliest and ends at the latest over the population: two
     # pieces that no candidate flies at a common time within H need no window at all (most of
     # them: piece i of one path overlaps a few pieces of the other).
@@ -371,7 +384,8 @@ def separation_term(
                     continue  # never flown at a common time by any candidate
                 for c in range(n):
                     lo = max(t0[i, a, c], t0[j, b, c])
-                    hi = min(t0[i, a, c] + dur[i, a, c], t0[j, b, c] + dur[j, b, c], horizon)
+                    hi = min(t0[i, a, c] + dur[i, a, c], t0[j, b, c] + dur[j, b, c], horizon,
+                             until[a, c], until[b, c])  # fmt: skip
                     dvx = lines[2, i, a, c] - lines[2, j, b, c]
                     dvy = lines[3, i, a, c] - lines[3, j, b, c]
                     rx = lines[0, i, a, c] - lines[0, j, b, c] + dvx * lo
@@ -397,7 +411,7 @@ def separation_term(
                     continue
                 for c in range(n):
                     lo = max(t0[i, a, c], ft0)
-                    hi = min(t0[i, a, c] + dur[i, a, c], ft1)
+                    hi = min(t0[i, a, c] + dur[i, a, c], ft1, until[a, c])
                     dvx, dvy = lines[2, i, a, c] - fwx, lines[3, i, a, c] - fwy
                     rx = lines[0, i, a, c] - fcx + dvx * lo
                     ry = lines[1, i, a, c] - fcy + dvy * lo

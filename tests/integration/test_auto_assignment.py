@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import math
+
+import pytest
+
 from planner_service.cli import main
 from planner_service.simulate import run_engagement
 from sim.kill import Kill
@@ -27,6 +31,32 @@ def test_paper_auto_one_uav_shot_down_at_20_s_the_others_strike_every_enemy():
     struck_by = s["struck_by"]
     assert sorted(struck_by) == ["ENEMY0", "ENEMY1", "ENEMY2", "ENEMY3"]
     assert "UAV1" not in struck_by.values()  # struck by the others
+
+
+def test_a_shot_down_uav_is_flown_on_along_its_mission_as_the_daemon_sees_it():
+    """Silent, not gone, and not frozen where it fell: the planner keeps clear of where the
+    mission it held would have taken it (as ``Service._with_predictions``), so the phantom moves
+    on instead of standing as the same straight track cycle after cycle."""
+    result = run_engagement(load_scenario(AUTO), seed=4, kills=[Kill(2, 20.0)],
+                            keep_snapshots=True)  # fmt: skip
+    fell = result.tracks["UAV1"][-1][1:]
+    seen = {c.t_s: next(u for u in c.snapshot.own if u.id == "UAV1")
+            for c in result.cycles if c.snapshot is not None and 21.0 <= c.t_s <= 40.0}  # fmt: skip
+    for t, u in seen.items():
+        assert not u.heard and u.predicted_path is not None and len(u.predicted_path) >= 2
+        flown = math.dist((u.x_km, u.y_km), fell)
+        assert flown == pytest.approx(0.2 * (t - 20.0), abs=0.25), (t, flown)
+
+
+def test_hunters_of_one_target_do_not_break_eq_1_against_each_other():
+    """Seed 4: the three left all hunt the last enemy from t = 40 s. Their pairs were judged
+    past the first strike and against a phantom frozen where UAV1 fell: 25 plans broke eq. 1.
+    Now pairs count until the earlier strike (terms.separation_term) and the phantom flies on."""
+    s = run_engagement(load_scenario(AUTO), seed=4, kills=[Kill(2, 20.0)]).summary()
+    assert s["outcome"] == "success" and s["lost"] == []
+    v = s["violations"]
+    assert v["threat"] == v["separation"] == v["boundary"] == 0, v
+    assert v["yaw"] <= 2, v
 
 
 def test_simulate_cli_takes_kill(tmp_path, capsys):
