@@ -48,7 +48,7 @@ dt_s: 1.0                 # RHC control horizon Δt: one snapshot, plan and uplo
 
 tracks:
   own_silent_s: 3.5       # a UAV not heard for this long leaves the plan (QGC's link-loss time)
-  enemy_fresh_s: 1.5      # vehicle s: an enemy report this old is fresh (only then is a strike seen)
+  enemy_fresh_s: 1.5      # vehicle s: a report this old, ours or an enemy's, is fresh (only then is a strike seen)
   enemy_coast_s: 20.0     # vehicle s: a silent enemy is flown on, its radius growing by V x age;
                           # then it is lost: held where predicted, reported, never dropped
   first_reports_wait_s: 10.0  # vehicle s the first plan waits, from the first own UAV heard,

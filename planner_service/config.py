@@ -71,9 +71,10 @@ class EnemyConfig:
 
 @dataclass(frozen=True)
 class TrackLimits:
-    own_silent_s: float = 3.5  # QGC's link-loss time: the UAV leaves the plan
-    # Vehicle seconds. An enemy report this old is fresh: strikes are seen on fresh tracks
-    # only (two ADS-B squitters at 2 Hz, or 15 GLOBAL_POSITION_INT at 10 Hz, may be lost).
+    own_silent_s: float = 3.5  # wall s, QGC's link-loss time: the UAV leaves the plan
+    # Vehicle seconds. A report this old, an enemy's or ours, is fresh: strikes are seen on
+    # fresh tracks of both only (two ADS-B squitters at 2 Hz, or 15 GLOBAL_POSITION_INT at
+    # 10 Hz, may be lost). A UAV still heard but flown on from an older report strikes nothing.
     enemy_fresh_s: float = 1.5
     # Vehicle seconds a silent enemy is flown on, its radius growing by V x age (4 km at 200
     # m/s); then it is lost: held where predicted as a no-go region, reported, never dropped.

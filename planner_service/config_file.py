@@ -240,7 +240,7 @@ class TracksSection(Section):
     own_silent_s: Number = Field(_TRACKS.own_silent_s, ge=0.1, le=600)
     """A UAV not heard for this long leaves the plan (QGC's link-loss time)."""
     enemy_fresh_s: Number = Field(_TRACKS.enemy_fresh_s, gt=0, le=60)
-    """Vehicle s: an enemy report this old is fresh (only then is a strike seen)."""
+    """Vehicle s: a report this old, ours or an enemy's, is fresh (only then is a strike seen)."""
     enemy_coast_s: Number = Field(_TRACKS.enemy_coast_s, le=600)
     """Vehicle s (>= enemy_fresh_s): a silent enemy is flown on, then held as lost."""
     first_reports_wait_s: Number = Field(_TRACKS.first_reports_wait_s, ge=0, le=3600)

@@ -344,9 +344,10 @@ class TrackStore:
             if mode is not None:
                 operator.append((u.id, mode))
             loiter = self._loiter(tr, x, y) if mode in LOITER_MODES else None
+            fresh = age * scale <= limits.enemy_fresh_s  # vehicle s, as an enemy's
             own.append(OwnState(u.id, x, y, tr.heading_rad, hunted[u.id], u.id in done, heard,
                                 operator_mode=mode, loiter=loiter,
-                                airspaces=self._airspaces(u.id)))  # fmt: skip
+                                airspaces=self._airspaces(u.id), fresh=fresh))  # fmt: skip
         struck = {hunted[u] for u in done} | set(struck)
         enemies: list[EnemyState] = []
         coasting: list[str] = []

@@ -129,11 +129,12 @@ class SearchClock:
 
 def is_done(uav: OwnState, snapshot: Snapshot, rules: Rules) -> bool:
     """Its strike is done: known done, its target struck, or its target within strike range on
-    fresh tracks of both (a track flown on without reports is no evidence of anything)."""
+    fresh tracks of both (a track flown on without reports, ours or theirs, is no evidence of
+    anything)."""
     target = snapshot.enemy(uav.target)
     if uav.done or (target is not None and not target.alive):
         return True
-    if target is None or not target.fresh or not uav.heard:
+    if target is None or not target.fresh or not uav.heard or not uav.fresh:
         return False
     return math.hypot(target.x_km - uav.x_km, target.y_km - uav.y_km) <= rules.strike_range_km
 

@@ -38,6 +38,10 @@ class OwnState:
     # The airspaces it is held to, each on its own (outside all of its exclusions and, if it
     # has inclusions, inside one): the scenario's no-fly zones, the fence the vehicle holds.
     airspaces: tuple[Airspace, ...] = ()
+    # Its last report is fresh (tracks.enemy_fresh_s, as an enemy's): only then is its position
+    # evidence of a strike. A UAV still heard but flown on from an older report is planned for,
+    # but a dead-reckoned position strikes nothing (``rhc.is_done``).
+    fresh: bool = True
 
     @property
     def commanded(self) -> bool:

@@ -9,6 +9,7 @@ import pytest
 
 from planner_service.config import load_config
 from planner_service.mavlink.tracks import TrackStore
+from planner_service.planning.rhc import is_done
 from swarm_common import flight_modes, geo
 from swarm_common.mavlink import Decoder, Encoder, Message, mavlink2, to_deg_e7
 from tests.integration.conftest import ROOT
@@ -153,3 +154,44 @@ def test_a_vehicle_is_commanded_only_in_its_mission_mode() -> None:
     assert store.own_mode("UAV0") == "LOITER"
     heartbeat("MISSION", compid=191)  # a companion computer's heartbeat is not the vehicle's
     assert store.own_mode("UAV0") == "LOITER"
+
+
+def test_a_strike_is_seen_only_on_a_fresh_own_report_not_on_dead_reckoning() -> None:
+    """The field defect (demo, paper scenario, auto, UAV1 shot down at 20 s, time scale 4): the
+    daemon still held UAV1 as heard for own_silent_s (3.5 wall s, 14 vehicle s), flew its last
+    report on at its velocity, and at t = 31 s that dead-reckoned position came within strike
+    range of its target. The enemy was taken for struck and nobody hunted it again for 140 s.
+    An own report, like an enemy's, is evidence only while fresh (tracks.enemy_fresh_s)."""
+    config = replace(CONFIG, time_scale=4.0)
+    store = TrackStore(config)
+    store.on_message(wire(mission_heartbeat(), 1), now=0.0)
+    store.on_message(wire(gpi(), 1), now=0.0)  # UAV0 east at 200 m/s; it hunts ENEMY0
+    east_km = 75.0 * 0.053  # ENEMY0 about 4 km east of it, standing
+
+    def enemy(now: float) -> None:
+        msg = mavlink2.MAVLink_adsb_vehicle_message(
+            0xE0A001, to_deg_e7(47.40), to_deg_e7(8.603), 1, 1_488_000, 9000, 0, 0, b"E", 14,
+            0, 0x1FF, 0,
+        )  # fmt: skip
+        store.on_message(wire(msg, 1, 156), now=now)
+
+    enemy(0.0)
+    rules = config.planner.rules
+    snap, _ = store.snapshot(now=0.1, t_s=0.4, done=set())
+    uav, target = snap.own[0], snap.enemy("ENEMY0")
+    assert uav.target == "ENEMY0" and target is not None and target.fresh
+    assert math.hypot(target.x_km - uav.x_km, target.y_km - uav.y_km) > rules.strike_range_km
+    assert not is_done(uav, snap, rules)
+    # 2 wall s later (8 vehicle s), no own report since: still heard (it stays planned), and
+    # flown on 1.6 km east, within strike range of the fresh enemy, but no evidence of a strike.
+    enemy(2.0)
+    snap, _ = store.snapshot(now=2.0, t_s=8.0, done=set())
+    uav, target = snap.own[0], snap.enemy("ENEMY0")
+    assert uav.heard and target is not None and target.fresh
+    assert math.hypot(target.x_km - uav.x_km, target.y_km - uav.y_km) < rules.strike_range_km
+    assert east_km > rules.strike_range_km
+    assert not is_done(uav, snap, rules)
+    # A fresh report from there is evidence.
+    store.on_message(wire(gpi(lon=8.55 + 1.6 / 75.0), 1), now=2.05)
+    snap, _ = store.snapshot(now=2.1, t_s=8.4, done=set())
+    assert is_done(snap.own[0], snap, rules)
