@@ -707,6 +707,7 @@ class Service:
             "mode": self.config.planner.params.assignment,
             "targets": {u: t or None for u, t in self.hunting.items()},
             "pinned": [u for u, _ in self.config.planner.pins],
+            "committed": [] if last is None else list(last.committed),
             "struck_by": dict(self.struck_by),
             "reason": None if last is None else last.reason,
             "bound_s": None if last is None or last.bound_s is None else round(last.bound_s, 2),

@@ -106,9 +106,10 @@ def _assignment_lines(a: dict[str, Any] | None) -> list[str]:
     bound = "" if a.get("bound_s") is None else f", bound {a['bound_s']:.1f} s"
     reason = "" if a.get("reason") is None else f", last solve: {a['reason']}"
     lines = [f"assignment: {a['mode']}{bound}{reason}"]
-    pinned = set(a.get("pinned", []))
+    pinned, committed = set(a.get("pinned", [])), set(a.get("committed", []))
     for uid, target in a["targets"].items():
         pin = " (pinned)" if uid in pinned and a["mode"] == "auto" else ""
+        pin = " (committed: closing on it)" if uid in committed else pin
         lines.append(f"  {uid:<8} -> {target or '-'}{pin}")
     if a.get("struck_by"):
         lines.append("  struck: " + ", ".join(f"{e} by {u}" for e, u in a["struck_by"].items()))

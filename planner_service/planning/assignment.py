@@ -40,6 +40,16 @@ position: silence is unknown, not gone, and is never taken for a strike. A lost 
 deprioritised: left out of the matching (a UAV aimed at it could only hold), but never struck,
 and a UAV with no other candidate keeps it.
 
+Committed UAVs. A UAV closing on its target, near enough that the target could come within its
+threat radius r before the UAV could turn away (within ``escape_s``, at the closing rate ċ):
+
+    d_ij - ċ_ij escape_s <= r
+
+keeps that target, outside the matching, like a pinned one. Taken off it, its target is at
+once a threat it is inside the escape reach of (the planner judges every live enemy but a
+UAV's own target as one): measured, a reassignment 4 km from an oncoming target broke the
+missile tier in the next plan and lost the UAV 4.5 s later.
+
 When: solved again on an event (the pool or the candidates changed: a strike, a loss, a track
 gained or lost, a UAV silent, taken or given back by the operator; or a UAV's current target is
 no longer a candidate), and otherwise adopted only if it gains more than ``reassign_gain_s`` on
@@ -79,6 +89,7 @@ class Assignment:
     bound_s: float | None  # B of the pool's assignment (None: nothing to match)
     total_s: float | None  # S
     reason: str  # "event" | "gain" | "kept" | "none"
+    committed: tuple[str, ...] = ()  # UAVs kept on the target closing on them (docstring)
 
     def target_of(self, uav_id: str) -> str | None:
         return next((e for u, e in self.targets if u == uav_id), None)
@@ -207,8 +218,12 @@ class Assigner:
         reach_km: float,
         half_width_km: float,
         turn_rate_dps: float,
+        threat_km: float = 0.0,
+        escape_s: float = 0.0,
     ) -> None:
         self.pins = {u: t for u, t in pins.items() if t}
+        self.threat_km = threat_km  # r, with the planner's margin (0: nobody is committed)
+        self.escape_s = escape_s
         self.gain_s = gain_s
         self.speed_kmps = speed_kmps
         self.reach_km = reach_km
@@ -227,9 +242,16 @@ class Assigner:
             e for e in snapshot.enemies if e.alive and e.track != TRACK_LOST and e.id not in held
         ]
         signature = Signature(frozenset(u.id for u in pool), frozenset(e.id for e in candidates))
-        chosen, bound, total, reason = self._choose(pool, candidates, signature)
+        committed = [u for u in pool if self._committed(u, by_id)]
+        kept = {u.target for u in committed}
+        chosen, bound, total, reason = self._choose(
+            [u for u in pool if u not in committed],
+            [e for e in candidates if e.id not in kept],
+            signature,
+        )
         self.signature = signature
         targets = {u.id: self.pins[u.id] for u in pinned}
+        targets.update({u.id: u.target for u in committed})
         targets.update(chosen)
         own = tuple(_retarget(u, targets.get(u.id)) for u in snapshot.own)
         assignment = Assignment(
@@ -239,6 +261,7 @@ class Assigner:
             bound_s=bound,
             total_s=total,
             reason=reason,
+            committed=tuple(u.id for u in committed),
         )  # fmt: skip
         self.last = assignment
         return replace(snapshot, own=own), assignment
@@ -248,6 +271,19 @@ class Assigner:
         a fixed target stays fixed, and its UAV holds as under fixed)."""
         pin = self.pins.get(u.id)
         return pin is not None and pin in by_id and by_id[pin].alive
+
+    def _committed(self, u: OwnState, by_id: dict[str, EnemyState]) -> bool:
+        """Closing on its live, tracked target so near that, taken off it, the target could be
+        within the threat radius before the UAV turned away (module docstring)."""
+        e = by_id.get(u.target)
+        if e is None or not e.alive or e.track == TRACK_LOST or u.done:
+            return False
+        rx, ry = e.x_km - u.x_km, e.y_km - u.y_km
+        d = math.hypot(rx, ry)
+        vx = e.vx_kmps - self.speed_kmps * math.cos(u.heading_rad)
+        vy = e.vy_kmps - self.speed_kmps * math.sin(u.heading_rad)
+        closing = -(rx * vx + ry * vy) / max(d, 1e-9)
+        return d - max(closing, 0.0) * self.escape_s <= self.threat_km
 
     def _choose(
         self, pool: list[OwnState], candidates: list[EnemyState], signature: Signature

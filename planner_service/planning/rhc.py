@@ -441,7 +441,9 @@ class RhcPlanner:
         self.warm_start: dict[tuple[str, bool], FloatArray] = {}
         self.assigner = (
             Assigner(pins or {}, params.reassign_gain_s, self.speed_kmps, rules.strike_range_km,
-                     area_half_width_km, self.turn_rate_dps)
+                     area_half_width_km, self.turn_rate_dps,
+                     threat_km=rules.threat_radius_km + params.threat_margin_km,
+                     escape_s=escape_time_s(params, self.turn_rate_dps))
             if params.assignment == "auto"
             else None
         )  # fmt: skip

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -170,3 +171,25 @@ def test_a_large_gain_reassigns_without_an_event():
     out, assignment = a.assign(crossed)
     assert [u.target for u in out.own] == ["E0", "E1"] and assignment.reason == "gain"
     assert assignment.bound_s is not None and assignment.bound_s < 30.0
+
+
+def test_a_uav_closing_on_its_target_is_not_taken_off_it():
+    """The field defect (a random 8 v 9 under auto, gen-s29-007): a reassignment took UAV1 off
+    the enemy it was closing on 4 km away and gave that enemy to another UAV. Its target then
+    was a threat it was already inside the escape reach of: the plan broke the missile tier at
+    once and UAV1 was shot down 4.5 s later. A UAV whose target, closing, could come within
+    the threat radius before it could turn away (escape_s) keeps that target.
+
+    A hunts E1, 4.5 km ahead and flying at it; B is 3.5 km north of E1. The bound prefers A on
+    E2 behind it (25 s) and B on E1 (1 s) to A on E1 (3.75 s) and B on E2 (41 s)."""
+    snap = Snapshot(0.0, (own("A", 0, 0, "E1"), OwnState("B", 4.5, 3.5, -math.pi / 2, "E2")),
+                    (EnemyState("E1", 4.5, 0, vx_kmps=-0.2), EnemyState("E2", -5, 0)))  # fmt: skip
+    free, _ = assigner().assign(snap)
+    assert [u.target for u in free.own] == ["E2", "E1"]  # what the bound alone picks
+    a = Assigner({}, 5.0, SPEED, REACH, 10.0, 12.0, threat_km=3.1, escape_s=15.0)
+    out, assignment = a.assign(snap)
+    assert [u.target for u in out.own] == ["E1", "E2"] and assignment.committed == ("A",)
+    # Fleeing at our speed it never closes: A is free to go (E1 stays B's to take).
+    fleeing = replace(snap, enemies=(EnemyState("E1", 4.5, 0, vx_kmps=0.2), snap.enemies[1]))
+    out, assignment = a.assign(fleeing)
+    assert assignment.committed == ()
