@@ -25,10 +25,12 @@ then the min-sum matching on that masked matrix is the least S among matchings w
 Min-sum alone is not enough: for τ = [[1, 5], [5, 8]] it picks 1 + 8 (B = 8) over 5 + 5 (B = 5).
 
 More UAVs than enemies (n > m): the n - m spare UAVs also hunt, one at a time each the enemy
-whose best intercept is latest, by the spare that reaches it first. They do not hold: the bound
-is a min over an enemy's hunters, so a second hunter on the latest one can only bring the end
-of the engagement forward, and it is there when the first hunter is lost or blocked (a holding
-spare adds nothing until an event). Their separation is the planner's (eq. 6), as for any pair.
+whose best intercept is latest, by the spare that reaches it first, up to MAX_HUNTERS (2) on
+an enemy. They do not hold while there is room: the bound is a min over an enemy's hunters, so
+a second hunter on the latest one can only bring the end of the engagement forward, and it is
+there when the first hunter is lost or blocked. Spares beyond that hold: measured on random
+8 v 10 engagements under auto, six UAVs on the last enemy broke d_min among themselves and
+ran out of the area around it. Their separation is the planner's (eq. 6), as for any pair.
 Fewer UAVs than enemies (n < m): the k UAVs take k enemies; a UAV whose target is struck is free
 again, and the next solve (a strike is an event) gives it one of those left.
 
@@ -76,6 +78,9 @@ from planner_service.planning.snapshot import TRACK_LOST, EnemyState, OwnState, 
 HORIZON_S = 600.0
 """Look-ahead of the intercept times: longer than any engagement (max_time_s is 300 s)."""
 TIE_S = 1e-6
+MAX_HUNTERS = 2
+"""Hunters on one enemy at most (module docstring): a second one is there when the first is
+lost or blocked; more crowd the target, where they must keep d_min from each other."""
 
 Pair = tuple[int, int]
 
@@ -131,16 +136,21 @@ def _within(times: FloatArray, theta: float) -> list[Pair] | None:
 
 def with_spares(times: FloatArray, pairs: Sequence[Pair]) -> list[Pair]:
     """The unmatched UAVs (n > m) added one by one to the enemy whose best intercept is
-    latest, each time the spare that reaches it first."""
+    latest, each time the spare that reaches it first; at most MAX_HUNTERS on an enemy, the
+    spares left over hold."""
     out = list(pairs)
     spare = sorted(set(range(times.shape[0])) - {i for i, _ in pairs})
     best = {j: float(times[i, j]) for i, j in pairs}
+    hunters = dict.fromkeys(best, 1)
     while spare and best:
         latest = max(best, key=lambda j: (best[j], -j))
         i = min(spare, key=lambda r: (float(times[r, latest]), r))
         spare.remove(i)
         out.append((i, latest))
         best[latest] = min(best[latest], float(times[i, latest]))
+        hunters[latest] += 1
+        if hunters[latest] >= MAX_HUNTERS:
+            del best[latest]
     return out
 
 
@@ -253,6 +263,7 @@ class Assigner:
         targets = {u.id: self.pins[u.id] for u in pinned}
         targets.update({u.id: u.target for u in committed})
         targets.update(chosen)
+        targets.update(_over_the_cap(pool, targets))
         own = tuple(_retarget(u, targets.get(u.id)) for u in snapshot.own)
         assignment = Assignment(
             targets=tuple((u.id, targets.get(u.id, u.target)) for u in own if
@@ -296,12 +307,29 @@ class Assigner:
         best_score = score(times, best)
         index = {e.id: j for j, e in enumerate(candidates)}
         current = [(i, index[u.target]) for i, u in enumerate(pool) if u.target in index]
-        event = signature != self.signature or len(current) < len(pool)
+        event = signature != self.signature or len(current) < len(best)
         if not event:
             current_score = score(times, current)
             if not better(current_score, best_score, self.gain_s):
                 return _named(pool, candidates, current), *current_score, "kept"
         return _named(pool, candidates, best), *best_score, "event" if event else "gain"
+
+
+def _over_the_cap(pool: Sequence[OwnState], targets: dict[str, str]) -> dict[str, str]:
+    """Pool UAVs the solve gave nothing (no candidate left) that would stay on an enemy
+    already hunted by MAX_HUNTERS: they hold ("") instead of crowding it."""
+    count: dict[str, int] = {}
+    for t in targets.values():
+        count[t] = count.get(t, 0) + 1
+    out = {}
+    for u in pool:
+        if u.id in targets or not u.target:
+            continue
+        if count.get(u.target, 0) >= MAX_HUNTERS:
+            out[u.id] = ""
+        else:
+            count[u.target] = count.get(u.target, 0) + 1
+    return out
 
 
 def _named(
