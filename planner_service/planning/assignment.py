@@ -25,7 +25,7 @@ then the min-sum matching on that masked matrix is the least S among matchings w
 Min-sum alone is not enough: for τ = [[1, 5], [5, 8]] it picks 1 + 8 (B = 8) over 5 + 5 (B = 5).
 
 More UAVs than enemies (n > m): the n - m spare UAVs also hunt, one at a time each the enemy
-whose best intercept is latest, by the spare that reaches it first, up to MAX_HUNTERS (2) on
+whose best intercept is latest, by the spare that reaches it first, up to MAX_HUNTERS (3) on
 an enemy. They do not hold while there is room: the bound is a min over an enemy's hunters, so
 a second hunter on the latest one can only bring the end of the engagement forward, and it is
 there when the first hunter is lost or blocked. Spares beyond that hold: measured on random
@@ -78,9 +78,12 @@ from planner_service.planning.snapshot import TRACK_LOST, EnemyState, OwnState, 
 HORIZON_S = 600.0
 """Look-ahead of the intercept times: longer than any engagement (max_time_s is 300 s)."""
 TIE_S = 1e-6
-MAX_HUNTERS = 2
+MAX_HUNTERS = 3
 """Hunters on one enemy at most (module docstring): a second one is there when the first is
-lost or blocked; more crowd the target, where they must keep d_min from each other."""
+lost or blocked; more crowd the target, where they must keep d_min from each other. Three,
+not two: the paper's engagement with UAV1 shot down ends with three UAVs on the last enemy,
+and holding the third broke eq. 1 in more plans (seeds 1-20: 23 plans in 4 seeds, against 2
+in 2 with three hunters)."""
 
 Pair = tuple[int, int]
 

@@ -195,16 +195,16 @@ def test_a_uav_closing_on_its_target_is_not_taken_off_it():
     assert assignment.committed == ()
 
 
-def test_at_most_two_hunt_one_enemy_and_the_other_spares_hold():
-    """Five UAVs, one enemy: the two reaching it first hunt it; three hold (target "")."""
+def test_at_most_three_hunt_one_enemy_and_the_other_spares_hold():
+    """Five UAVs, one enemy: the three reaching it first hunt it; two hold (target "")."""
     t = np.array([[9.0], [3.0], [7.0], [4.0], [8.0]])
-    assert sorted(with_spares(t, bottleneck_pairs(t))) == [(1, 0), (3, 0)]
+    assert sorted(with_spares(t, bottleneck_pairs(t))) == [(1, 0), (2, 0), (3, 0)]
     a = assigner()
     uavs = tuple(own(f"U{i}", -2.0 * i, 0, "E0") for i in range(5))
     out, assignment = a.assign(Snapshot(0.0, uavs, (EnemyState("E0", 6, 0),)))
-    assert [u.target for u in out.own] == ["E0", "E0", "", "", ""]
-    assert len(assignment.targets) == 2
+    assert [u.target for u in out.own] == ["E0", "E0", "E0", "", ""]
+    assert len(assignment.targets) == 3
     # Next cycle, nothing changed: no event, the two keep it and the three keep holding.
     again, assignment = a.assign(Snapshot(1.0, out.own, (EnemyState("E0", 6, 0),)))
-    assert [u.target for u in again.own] == ["E0", "E0", "", "", ""]
+    assert [u.target for u in again.own] == ["E0", "E0", "E0", "", ""]
     assert assignment.reason == "kept"
