@@ -48,7 +48,7 @@ from planner_service.plan_worker import (
 from planner_service.planning.rhc import CyclePlan, is_done
 from planner_service.planning.snapshot import OwnState, Snapshot
 from planner_service.sdnotify import Notifier, ProgressWatchdog
-from planner_service.silent_track import predicted_path
+from planner_service.silent_track import flown_on
 from planner_service.uploader import UploadJob, UploadOutcome, VehicleUploader
 from swarm_common.mavlink import Message, mavlink2
 
@@ -395,14 +395,14 @@ class Service:
                 own.append(u)
                 continue
             seq, _ = self.mission_current.get(u.id, (first_seq(c.home_at_seq0), 0))
-            path = predicted_path(
+            own.append(flown_on(
+                u,
                 (track.x_km, track.y_km),
                 track.age_s(now) * c.time_scale,
                 c.planner.speed_mps / 1000.0,
                 held.waypoints_km,
                 seq - first_seq(c.home_at_seq0),
-            )
-            own.append(replace(u, x_km=path[0][0], y_km=path[0][1], predicted_path=path))
+            ))  # fmt: skip
         return replace(snap, own=tuple(own))
 
     # --- one cycle --------------------------------------------------------------------------

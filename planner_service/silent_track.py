@@ -12,6 +12,9 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from dataclasses import replace
+
+from planner_service.planning.snapshot import OwnState
 
 Point = tuple[float, float]
 RUN_OUT_KM = 20.0  # beyond the last waypoint, straight on this far (as rhc.FIXED_TRACK_KM)
@@ -58,3 +61,17 @@ def predicted_path(
     if len(route) < 2:
         return (last_heard,)
     return tuple(fly_along(route, speed_kmps * age_s))
+
+
+def flown_on(
+    uav: OwnState,
+    last_heard: Point,
+    age_s: float,
+    speed_kmps: float,
+    waypoints: Sequence[Point],
+    current: int,
+) -> OwnState:
+    """The silent UAV where ``predicted_path`` has it now, with that path to keep clear of (a
+    path of one point, no mission: straight on along its heading, ``rhc._fixed_track``)."""
+    path = predicted_path(last_heard, age_s, speed_kmps, waypoints, current)
+    return replace(uav, x_km=path[0][0], y_km=path[0][1], predicted_path=path)

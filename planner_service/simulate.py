@@ -34,7 +34,7 @@ from planner_service.planning.equal_step import FloatArray
 from planner_service.planning.problem import N_TIERS, TIER_SEPARATION, TIER_THREAT
 from planner_service.planning.rhc import CyclePlan, RhcPlanner, UavPlan
 from planner_service.planning.snapshot import EnemyState, OwnState, Snapshot
-from planner_service.silent_track import predicted_path
+from planner_service.silent_track import flown_on
 from sim.kill import Kill, killed
 from sim.referee import Referee, Verdict
 from sim.world import TICK_S, World
@@ -203,25 +203,23 @@ def snapshot_of(world: World) -> Snapshot:
     return Snapshot(world.t, own, enemies)
 
 
-def flown_on(snapshot: Snapshot, world: World, silent_since: dict[str, float]) -> Snapshot:
+def silent_flown_on(snapshot: Snapshot, world: World, silent_since: dict[str, float]) -> Snapshot:
     """The daemon's view of a UAV shot down: silent, not gone. As ``Service._with_predictions``
     does, it is flown on from where it was last heard along the mission it held
-    (``silent_track``), so the others keep clear of where it would be, not of a track frozen
-    where it fell and pointing the same way cycle after cycle."""
+    (``silent_track.flown_on``), so the others keep clear of where it would be, not of a track
+    frozen where it fell and pointing the same way cycle after cycle."""
     if not silent_since:
         return snapshot
+    world_uav = {a.id: a for a in world.own}
     own = []
     for u in snapshot.own:
         since = silent_since.get(u.id)
         if u.heard or since is None:
             own.append(u)
             continue
-        w = next(a for a in world.own if a.id == u.id)
-        path = predicted_path((w.x_km, w.y_km), world.t - since, w.speed_kmps, w.mission, w.current)
-        if len(path) < 2:  # it held no mission: straight on along its heading
-            own.append(u)
-            continue
-        own.append(replace(u, x_km=path[0][0], y_km=path[0][1], predicted_path=path))
+        w = world_uav[u.id]
+        own.append(flown_on(u, (w.x_km, w.y_km), world.t - since, w.speed_kmps, w.mission,
+                            w.current))  # fmt: skip
     return replace(snapshot, own=tuple(own))
 
 
@@ -267,7 +265,7 @@ def run_engagement(
     _record(world, tracks)
     silent_since: dict[str, float] = {}
     while not referee.ended:
-        snapshot = flown_on(snapshot_of(world), world, silent_since)
+        snapshot = silent_flown_on(snapshot_of(world), world, silent_since)
         warm = dict(planner.warm_start) if keep_snapshots else None
         started = time.perf_counter()
         plan = planner.step(snapshot)
