@@ -77,8 +77,7 @@ def subproblem(
     strike = None if problem.strike_target is None else problem.strike_target[rows]
     held = problem.held[rows]  # the part's UAVs keep their own airspaces
     return replace(problem, frame=frame, heading_rad=problem.heading_rad[rows], discs=discs,
-                   strike_target=strike, group_of=group_of, airspace_mask=held,
-                   cache={})  # fmt: skip
+                   strike_target=strike, group_of=group_of, airspace_mask=held)  # fmt: skip
 
 
 def group_settings(settings: FireflySettings, dimension: int, m: int) -> FireflySettings:

@@ -112,7 +112,9 @@ class HorizonProblem:
     airspace_mask: BoolArray | None = None
     zone_margin_km: float = 0.1  # planned clearance from the zones' edges
     # What the cost derives from the rest on first use (its packed model): one cycle's data.
-    cache: dict[str, object] = field(default_factory=dict, compare=False, repr=False)
+    # Never passed in, so never shared: a problem made with ``dataclasses.replace`` (another
+    # strike target, a part of the swarm) starts empty and packs its own model.
+    cache: dict[str, object] = field(default_factory=dict, init=False, compare=False, repr=False)
 
     @property
     def n_uavs(self) -> int:

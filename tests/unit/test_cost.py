@@ -415,6 +415,7 @@ def reference(p: HorizonProblem, offsets: np.ndarray) -> dict[str, float]:
                min_segment_km=math.inf, max_coordinate_km=0.0, max_sweep_rad=0.0,
                min_zone_km=math.inf)  # fmt: skip
     flights = []
+    until = []  # per UAV: its pairs are judged up to then (the strike + pair_after_strike_s)
     for v in range(p.n_uavs):
         heading = float(p.heading_rad[v])
         verts, durs, bulges, headings = [pts[v, 0]], [], [], [heading]
@@ -447,6 +448,9 @@ def reference(p: HorizonProblem, offsets: np.ndarray) -> dict[str, float]:
         run = max(horizon - sum(durs), 0.0)
         verts.append(verts[-1] + speed * run * np.array([math.cos(heading), math.sin(heading)]))
         durs.append(run)
+        judged = _strike_time(p, v, verts, durs) + p.escape_s  # inf: never struck
+        until.append(judged - p.escape_s + min(p.pair_after_strike_s, p.escape_s))
+        v_t0 = np.concatenate([[0.0], np.cumsum(durs)[:-1]])
         c_verts.append(verts[-1])
         c_durs.append(run)
         c_pads.append(0.0)
@@ -458,8 +462,9 @@ def reference(p: HorizonProblem, offsets: np.ndarray) -> dict[str, float]:
 
         flights.append((c_verts, c_durs, c_t0, pad_of))
         # the no-fly zones of every airspace that holds the UAV, on the clearance pieces
-        pieces = [(c_verts[i], c_verts[i + 1], c_pads[i]) for i in range(len(c_durs))
-                  if not (c_legs[i] >= 0 and c_durs[i] <= 0.0)]  # fmt: skip
+        pieces = [(c_verts[i], c_verts[i] + _flown(c_t0[i], c_durs[i], judged)
+                   * (c_verts[i + 1] - c_verts[i]), c_pads[i]) for i in range(len(c_durs))
+                  if not (c_legs[i] >= 0 and c_durs[i] <= 0.0) and c_t0[i] < judged]  # fmt: skip
         for a, airspace in enumerate(p.airspaces):
             if p.held[v, a]:
                 excess, clear = _zone_reference(airspace, pieces, p.zone_margin_km)
@@ -482,8 +487,10 @@ def reference(p: HorizonProblem, offsets: np.ndarray) -> dict[str, float]:
                 out["min_segment_km"] = min(out["min_segment_km"], chord)
         # eq. 3: every arc's two ends padded with its bulge, up to the last leg in use
         for leg in range(int(used[v]) + 1):
-            for pt in (verts[2 * leg], verts[2 * leg + 1]):
-                for c in pt:
+            for at in (2 * leg, 2 * leg + 1):
+                if v_t0[at] >= judged:
+                    continue  # reached after the strike: never flown
+                for c in verts[at]:
                     padded = abs(c) + bulges[leg]
                     out["boundary"] += max(padded - lim.area_half_width_km, 0.0)
                     out["max_coordinate_km"] = max(out["max_coordinate_km"], padded)
@@ -498,14 +505,16 @@ def reference(p: HorizonProblem, offsets: np.ndarray) -> dict[str, float]:
             for i in range(len(c_durs)):
                 if c_legs[i] >= 0 and c_durs[i] <= 0.0:
                     continue  # an arc flown for no time: the point the tangent starts from
-                start = c_verts[i] - (pos + vel * c_t0[i])
-                seg = (c_verts[i + 1] - c_verts[i]) - vel * c_durs[i]
-                ss = max(float(seg @ seg), 1e-9)
-                u = min(max(-float(start @ seg) / ss, 0.0), 1.0)
-                dd = float(np.hypot(*(start + u * seg))) - c_pads[i]
                 leg = c_legs[i] if c_legs[i] >= 0 else tangent
                 if c_legs[i] < 0:
                     tangent += 1
+                if c_t0[i] >= judged:
+                    continue  # flown after the strike
+                start = c_verts[i] - (pos + vel * c_t0[i])
+                seg = (c_verts[i + 1] - c_verts[i]) - vel * c_durs[i]
+                ss = max(float(seg @ seg), 1e-9)
+                u = min(max(-float(start @ seg) / ss, 0.0), _flown(c_t0[i], c_durs[i], judged))
+                dd = float(np.hypot(*(start + u * seg))) - c_pads[i]
                 if leg <= m:
                     leg_d[leg] = min(leg_d[leg], dd)
                 for name in ("missile", "threat"):  # a radius of 0: not in it
@@ -535,7 +544,7 @@ def reference(p: HorizonProblem, offsets: np.ndarray) -> dict[str, float]:
         for i in range(len(da)):
             for j in range(len(db)):
                 lo = max(ta[i], tb[j])
-                hi = min(ta[i] + da[i], tb[j] + db[j], horizon)
+                hi = min(ta[i] + da[i], tb[j] + db[j], horizon, until[a], until[b])
                 if hi < lo:
                     continue
                 near = min(near, _window(va, da, ta, i, vb, db, tb, j, lo, hi) - ba(i) - bb(j))
@@ -551,7 +560,7 @@ def reference(p: HorizonProblem, offsets: np.ndarray) -> dict[str, float]:
             for i in range(len(da)):
                 for j in range(len(fd)):
                     lo = max(ta[i], ft[j])
-                    hi = min(ta[i] + da[i], ft[j] + fd[j], horizon)
+                    hi = min(ta[i] + da[i], ft[j] + fd[j], horizon, until[a])
                     if hi < lo:
                         continue
                     near = min(near, _window(va, da, ta, i, fv, fd, ft, j, lo, hi) - ba(i))
@@ -565,6 +574,43 @@ def reference(p: HorizonProblem, offsets: np.ndarray) -> dict[str, float]:
     out["cost"] = sum(out[k] for k in ("yaw_cost", "length_cost", "threat_cost",
                                         "separation_cost"))  # fmt: skip
     return out
+
+
+def _flown(t0: float, dur: float, judged: float) -> float:
+    """The fraction of a piece flown before the UAV's judged time."""
+    return min(max((judged - t0) / max(dur, 1e-30), 0.0), 1.0)
+
+
+def _strike_time(p: HorizonProblem, v: int, verts, durs) -> float:
+    """The first time the flown path (the arcs as chords, as ``flight`` judges the strike) is
+    within strike range of the target flown on at its velocity; inf when never, or not hunting.
+    By bisection on each piece where the distance first drops below the range."""
+    if p.strike_target is None or p.strike_target[v, 4] <= 0.0:
+        return math.inf
+    gx, gy, gvx, gvy, reach = p.strike_target[v]
+    t = 0.0
+    for i, d in enumerate(durs):
+        a, b = verts[i], verts[i + 1]
+
+        def gap(tau, a=a, b=b, d=d, t=t):
+            at = a + (b - a) * (tau / d if d > 0 else 0.0)
+            return math.hypot(at[0] - gx - gvx * (t + tau), at[1] - gy - gvy * (t + tau))
+
+        if gap(0.0) <= reach:
+            return t
+        if d > 1e-12:
+            # the relative motion is straight: the distance is convex in tau, least at its CPA
+            w = (b - a) / d - np.array([gvx, gvy])
+            r0 = a - np.array([gx, gy]) - np.array([gvx, gvy]) * t
+            cpa = min(max(-float(r0 @ w) / max(float(w @ w), 1e-30), 0.0), d)
+            if gap(cpa) <= reach:
+                lo, hi = 0.0, cpa
+                for _ in range(80):
+                    mid = (lo + hi) / 2
+                    lo, hi = (lo, mid) if gap(mid) <= reach else (mid, hi)
+                return t + hi
+        t += d
+    return math.inf
 
 
 def _winding(ring, q) -> bool:
@@ -720,21 +766,33 @@ def test_every_term_equals_the_plain_loop_reference(precision, separation):
     origins = [[-9.8, -9.8], [-8.0, -9.0], [2.0, 2.0], [6.0, -3.0]]
     targets = [[4.0, 4.0], [-6.0, 4.0], [3.2, 2.4], [-2.0, -5.0]]  # the third: fewer waypoints
     threats = [[-4.0, -4.0], [4.0, -4.0], [-4.0, 4.0], [0.0, 0.0]]
+    headings = rng.uniform(-math.pi, math.pi, 4)
+    headings[2] = math.atan2(0.4, 1.2)  # UAV2 heads for its T: met by the third fixed track
     p = problem(
-        origins, targets, headings=rng.uniform(-math.pi, math.pi, 4), threats=threats,
+        origins, targets, headings=headings, threats=threats,
         threat_vel=[[0.1, 0.0], [0.0, -0.15], [-0.05, 0.05], [0.0, 0.0]],
         mask=~np.eye(4, dtype=bool), missile=[2.0, 2.0, 2.0, 0.0], keepout=[0, 0, 0, 1.5],
         radius=[3.0, 3.0, 3.0, 0.0], separation=separation, precision=precision,
         threat_lookahead_s=1e6, limits=dc_replace(LIMITS, separation_margin_km=0.3),
         fixed=(FixedTrack(np.linspace(-5, 5, 7), np.linspace(0, 3, 7)),
-               FixedTrack(np.array([1.0]), np.array([-1.0]))),
+               FixedTrack(np.array([1.0]), np.array([-1.0])),
+               # head-on to UAV2's straight path, met 10 s out: after UAV2's strike window
+               FixedTrack(np.array([5.8, -2.0]), np.array([3.26, 0.66]))),
         airspaces=ZONES, airspace_mask=np.array([[1, 1], [1, 0], [0, 1], [1, 1]], bool),
         zone_margin_km=0.15,
+        # Strikes cut what is judged: UAV0's target moves across its path (struck for some
+        # candidates within the look-ahead, not for others), UAV1's is a few seconds ahead of
+        # it, UAV2 is within strike range now, UAV3 hunts nothing. The pairs' window is the
+        # shorter one (pair_after_strike_s < escape_s), as in the planner.
+        strike_target=np.array([[-5.0, -8.0, -0.05, 0.1, 3.0], [-8.0, -4.5, 0.0, 0.0, 3.0],
+                                [3.2, 2.4, 0.0, 0.0, 3.0], [0.0, 0.0, 0.0, 0.0, 0.0]]),
+        escape_s=6.0, pair_after_strike_s=2.5,
     )  # fmt: skip
     assert not p.frame.active.all() and p.pairs[0].size > 0 and p.fixed_pairs[0].size > 0
     offsets = rng.uniform(-6, 6, size=(25, 4, 4))
     offsets[:5] *= 0.05  # nearly straight
     rows = model_of(p).rows(offsets).astype(float)[:, 0].copy()  # one subproblem
+    unstruck = model_of(dc_replace(p, strike_target=None)).rows(offsets).astype(float)[:, 0]
     from planner_service.planning.terms import ROW
 
     # float64: atan2 is a polynomial good to 1.2e-7 rad per turn (flight.atan2).
@@ -751,6 +809,8 @@ def test_every_term_equals_the_plain_loop_reference(precision, separation):
                 assert got == pytest.approx(value, **tol), (c, name, got, value)
     for name in ("separation", "separation_band", "keepout", "threat", "missile"):
         assert (rows[ROW[name]] > 0).any(), name  # every split is exercised
+    for name in ("separation", "threat", "missile", "boundary", "zone"):
+        assert (rows[ROW[name]] < unstruck[ROW[name]]).any(), name  # the strikes cut each
     assert (rows[ROW["zone"]] > 0).sum() >= 5  # the zones are in play
     ev = evaluate(p, offsets)
     for tier in range(4):

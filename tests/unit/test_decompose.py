@@ -49,7 +49,7 @@ def test_the_split_is_exact_cost_and_every_tier_add_up(paper):
     between groups (UAVs that cannot meet) are left out (w_d = 0 here; with it, the whole costs
     more); the groups searched side by side on their union keep each its own."""
     spread = posed(paper, tiled_layout(16, paper))
-    p = replace(spread, weights=(*spread.weights[:3], 0.0), cache={})
+    p = replace(spread, weights=(*spread.weights[:3], 0.0))
     groups = interaction_groups(p)
     assert len(groups) > 1 and max(len(g) for g in groups) > 1
     rng = np.random.default_rng(0)
