@@ -95,6 +95,7 @@ class PlannerParams:
     # room for a crossing pair to give way as the geometry shifts (docs/reliability.md).
     threat_margin_km: float = 0.1
     separation_margin_km: float = 0.3
+    separation_growth_kmps: float = 0.03
     # Planned clearance from the no-fly zones' edges (planning/terms.zone_term), for the same
     # reasons: latency and the waypoint acceptance radius (docs/performance.md).
     zone_margin_km: float = 0.1

@@ -220,6 +220,8 @@ class PlannerSection(Section):
     """Planned clearance beyond the threat and missile radii."""
     separation_margin_km: Number = Field(_P.separation_margin_km, ge=0, le=10)
     """Planned clearance beyond d_min."""
+    separation_growth_kmps: Number = Field(_P.separation_growth_kmps, ge=0, le=1)
+    """The planned clearance beyond d_min grows this much per second ahead."""
     zone_margin_km: Number = Field(_P.zone_margin_km, ge=0, le=10)
     """Planned clearance from the no-fly zones' edges (no_fly:)."""
     escape_s: Number | None = Field(None, ge=0, le=60)

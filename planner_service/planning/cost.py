@@ -345,6 +345,7 @@ def scalars(p: HorizonProblem) -> FloatArray:
     k[flight.K_SEPARATION_MARGIN] = lim.separation_margin_km
     k[flight.K_ZONE_MARGIN] = p.zone_margin_km
     k[flight.K_PAIR_AFTER_STRIKE] = p.pair_after_strike_s
+    k[flight.K_SEPARATION_GROWTH] = p.separation_growth_kmps
     (k[flight.K_W_YAW], k[flight.K_W_LENGTH], k[flight.K_W_THREAT], k[flight.K_W_SEPARATION]) = (
         p.weights
     )

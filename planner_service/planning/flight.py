@@ -72,7 +72,8 @@ K_HALF_WIDTH, K_W_YAW, K_W_LENGTH, K_W_THREAT, K_W_SEPARATION, K_AFTER_STRIKE = 
 K_SEPARATION_MARGIN = 12  # the band of K_MIN_SEPARATION above the hard d_min
 K_ZONE_MARGIN = 13  # planned clearance from the no-fly zones' edges (terms.zone_term)
 K_PAIR_AFTER_STRIKE = 14  # own separation: judged this long after a strike (terms.separation_term)
-N_SCALARS = 15
+K_SEPARATION_GROWTH = 15  # own separation: the band grows this much per second ahead (km/s)
+N_SCALARS = 16
 # Compile-time constants of the kernels. Clamps against a run-time value stop the compiler
 # from vectorising a loop over the candidates (docs/performance.md), so the fixed bounds are
 # constants; float32 constants keep float32 arithmetic float32.

@@ -98,6 +98,7 @@ class HorizonProblem:
     offset_bound_km: float = 10.0
     escape_s: float = 0.0  # seconds judged against enemies turning toward us now (terms)
     pair_after_strike_s: float = 0.0  # own separation judged this long after a strike (terms)
+    separation_growth_kmps: float = 0.0  # the band above d_min grows this much per second ahead
     fixed: tuple[FixedTrack, ...] = field(default_factory=tuple)
     precision: str = "float64"
     # (N, 5): each UAV's hunted target now (x, y km, vx, vy km/s) and its strike range (0: not

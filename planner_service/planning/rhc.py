@@ -218,6 +218,7 @@ def build_problem(
         offset_bound_km=params.offset_bound_km,
         escape_s=escape_time_s(params, rate),
         pair_after_strike_s=pair_after_strike_s(params, rate),
+        separation_growth_kmps=params.separation_growth_kmps,
         fixed=tuple(_fixed_track(u) for u in others if u.loiter is None),
         precision=params.precision,
         strike_target=np.array(

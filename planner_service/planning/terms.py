@@ -38,6 +38,7 @@ from planner_service.planning.flight import (
     K_MIN_SEPARATION,
     K_PAIR_AFTER_STRIKE,
     K_RADIUS,
+    K_SEPARATION_GROWTH,
     K_SEPARATION_MARGIN,
     K_SPEED,
     K_W_LENGTH,
@@ -80,6 +81,7 @@ ROW_NAMES = (
     "separation",
     "keepout",
     "separation_band",
+    "separation_ahead",
     "threat",
     "boundary",
     "zone",
@@ -101,7 +103,7 @@ R_THREAT_COST, R_SEPARATION_COST = ROW["threat_cost"], ROW["separation_cost"]
 R_REACH, R_MISSILE, R_SEPARATION = ROW["reach"], ROW["missile"], ROW["separation"]
 R_ESCAPE = ROW["escape"]
 R_KEEPOUT, R_THREAT, R_BOUNDARY = ROW["keepout"], ROW["threat"], ROW["boundary"]
-R_SEPARATION_BAND = ROW["separation_band"]
+R_SEPARATION_BAND, R_SEPARATION_AHEAD = ROW["separation_band"], ROW["separation_ahead"]
 R_YAW, R_SEGMENT = ROW["yaw"], ROW["segment"]
 R_MIN_THREAT, R_MIN_SEPARATION = ROW["min_threat_km"], ROW["min_separation_km"]
 R_MAX_YAW, R_MIN_SEGMENT = ROW["max_yaw_rad"], ROW["min_segment_km"]
@@ -145,6 +147,7 @@ CONSTRAINTS = (
     Constraint("separation", TIER_SEPARATION, R_SEPARATION, "own UAVs closer than d_min"),
     Constraint("keepout", TIER_SEPARATION, R_KEEPOUT, "inside a loitering aircraft's circle"),
     Constraint("separation_band", TIER_THREAT, R_SEPARATION_BAND, "within d_min's margin"),
+    Constraint("separation_ahead", TIER_THREAT, R_SEPARATION_AHEAD, "within the grown margin"),
     Constraint("threat", TIER_THREAT, R_THREAT, "inside a threat radius (eq. 5)"),
     Constraint("boundary", TIER_THREAT, R_BOUNDARY, "outside the mission area (eq. 3)"),
     Constraint("zone", TIER_THREAT, R_ZONE, "inside a no-fly zone / outside the inclusion zones"),
@@ -356,9 +359,17 @@ def separation_term(
     in view, so the rest of its polyline, which runs on through its target, is never flown. The
     discs keep the longer escape_s after the strike, since enemies do not give way. Judged to
     the end, two hunters of one target kept clear of each other's paths beyond the strike that
-    ends both hunts, and looped away from it (``docs/reliability.md``)."""
+    ends both hunts, and looped away from it (``docs/reliability.md``).
+
+    The band above d_min grows with the time ahead t: d_min + margin + g t, g =
+    ``separation_growth_kmps`` (``_grown``; the growth adds at most the margin again). Every
+    cycle replans both UAVs, so the further ahead a planned clearance, the less either will
+    fly it; judged alike at every t, two UAVs closing head-on each planned to give way later,
+    every cycle, until they could not (``docs/reliability.md`` "Own separation ahead")."""
     n_pieces, n_uavs, n = dur.shape
     horizon, min_sep, band = k[K_HORIZON], k[K_MIN_SEPARATION], k[K_SEPARATION_MARGIN]
+    growth = k[K_SEPARATION_GROWTH]
+    ahead = np.empty_like(nearest)  # per candidate: the least clearance less the growth
     # When a pair stops counting, per UAV and candidate: BIG for one that does not strike.
     until = np.minimum(judged - k[K_AFTER_STRIKE] + k[K_PAIR_AFTER_STRIKE], judged)
     # When each piece starts at the earliest and ends at the latest over the population: two
@@ -378,6 +389,7 @@ def separation_term(
     for p in range(pairs.shape[0]):
         a, b = pairs[p, 0], pairs[p, 1]
         nearest[:] = BIG
+        ahead[:] = BIG
         for i in range(n_pieces):
             for j in range(n_pieces):
                 if max(first[i, a], first[j, b]) > min(last[i, a], last[j, b]):
@@ -393,13 +405,17 @@ def separation_term(
                     vv = max(dvx * dvx + dvy * dvy, TINY)
                     t = min(max(-(rx * dvx + ry * dvy) / vv, ZERO), max(hi - lo, ZERO))
                     ex, ey = rx + dvx * t, ry + dvy * t
-                    d = np.sqrt(ex * ex + ey * ey) - pad[i, a, c] - pad[j, b, c]
+                    pads = pad[i, a, c] + pad[j, b, c]
+                    d = np.sqrt(ex * ex + ey * ey) - pads
                     d = d if hi >= lo else BIG  # never flown at the same time
                     nearest[c] = min(nearest[c], d)
-        _close_pair(nearest, min_sep, band, group[a], rows)
+                    late = _grown(rx, ry, dvx, dvy, vv, lo, hi, growth) - pads
+                    ahead[c] = min(ahead[c], late if hi >= lo else BIG)
+        _close_pair(nearest, ahead, min_sep, band, group[a], rows)
     for p in range(fixed_pairs.shape[0]):
         a, f = fixed_pairs[p, 0], fixed_pairs[p, 1]
         nearest[:] = BIG
+        ahead[:] = BIG
         for j in range(fixed_lines.shape[1]):
             fcx, fcy = fixed_lines[f, j, L_CX], fixed_lines[f, j, L_CY]
             fwx, fwy = fixed_lines[f, j, L_WX], fixed_lines[f, j, L_WY]
@@ -421,7 +437,31 @@ def separation_term(
                     d = np.sqrt(ex * ex + ey * ey) - pad[i, a, c]
                     d = d if hi >= lo else BIG
                     nearest[c] = min(nearest[c], d)
-        _close_pair(nearest, min_sep, band, group[a], rows)
+                    late = _grown(rx, ry, dvx, dvy, vv, lo, hi, growth) - pad[i, a, c]
+                    ahead[c] = min(ahead[c], late if hi >= lo else BIG)
+        _close_pair(nearest, ahead, min_sep, band, group[a], rows)
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _grown(
+    rx: float, ry: float, dvx: float, dvy: float, vv: float, lo: float, hi: float, growth: float
+) -> float:
+    """min over the window of |r + v τ| - g (lo + τ), τ in [0, hi - lo]: the clearance less a
+    band that grows at g km/s with the time ahead. Convex in τ; its minimum is where the range
+    rate equals g: with q = |r × v| / |v| the miss distance and ρ = g / |v| < 1, at
+    τ* = -(r · v) / |v|² + q ρ / (|v| sqrt(1 - ρ²)) (the CPA when g = 0); for ρ >= 1 the range
+    never grows faster than the band, so at the window's end."""
+    span = max(hi - lo, ZERO)
+    speed = np.sqrt(vv)
+    if growth >= speed:
+        tau = span
+    else:
+        ratio = growth / speed
+        miss = abs(rx * dvy - ry * dvx) / speed
+        tau = -(rx * dvx + ry * dvy) / vv + miss * ratio / (speed * np.sqrt(ONE - ratio * ratio))
+        tau = min(max(tau, ZERO), span)
+    ex, ey = rx + dvx * tau, ry + dvy * tau
+    return np.sqrt(ex * ex + ey * ey) - growth * (lo + tau)
 
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
@@ -434,14 +474,18 @@ def _shortfall(limit: float, band: float, clear: float) -> tuple[float, float]:
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
 def _close_pair(
-    nearest: FloatArray, min_sep: float, band: float, g: int, rows: FloatArray
-) -> None:
-    """A pair's violation split at the hard d_min (``_shortfall``): inside it in the separation
-    tier, the band above it a tier lower (with the threat radii and the area)."""
+    nearest: FloatArray, ahead: FloatArray, min_sep: float, band: float, g: int,
+    rows: FloatArray,
+) -> None:  # fmt: skip
+    """A pair's violation split at the hard d_min: inside it in the separation tier; the band
+    above it a tier lower (with the threat radii and the area), and in that tier too, what the
+    band's growth with the time ahead adds (``ahead``: the least clearance less that growth)."""
     for c in range(nearest.shape[0]):
         hard, soft = _shortfall(min_sep, band, nearest[c])
         rows[R_SEPARATION, g, c] += hard
         rows[R_SEPARATION_BAND, g, c] += soft
+        grown = max(min_sep - ahead[c], ZERO) - max(min_sep - nearest[c], ZERO)
+        rows[R_SEPARATION_AHEAD, g, c] += min(max(grown, ZERO), band)
         rows[R_MIN_SEPARATION, g, c] = min(rows[R_MIN_SEPARATION, g, c], nearest[c])
 
 
@@ -462,7 +506,7 @@ def same_index_separation_term(
             for c in range(n):
                 dx, dy = vx[at, a, c] - vx[at, b, c], vy[at, a, c] - vy[at, b, c]
                 nearest[c] = min(nearest[c], np.sqrt(dx * dx + dy * dy))
-        _close_pair(nearest, k[K_MIN_SEPARATION], k[K_SEPARATION_MARGIN], group[a], rows)
+        _close_pair(nearest, nearest, k[K_MIN_SEPARATION], k[K_SEPARATION_MARGIN], group[a], rows)
 
 
 # -- eq. 13: the spacing cost at equal indices ------------------------------------------------

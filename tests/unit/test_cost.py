@@ -408,8 +408,8 @@ def reference(p: HorizonProblem, offsets: np.ndarray) -> dict[str, float]:
     m = p.frame.m
     out = dict.fromkeys(
         ["yaw_cost", "length_cost", "threat_cost", "separation_cost", "reach", "missile",
-         "separation", "keepout", "separation_band", "threat", "boundary", "yaw", "segment",
-         "zone"], 0.0,
+         "separation", "keepout", "separation_band", "separation_ahead", "threat", "boundary",
+         "yaw", "segment", "zone"], 0.0,
     )  # fmt: skip
     out.update(min_threat_km=math.inf, min_separation_km=math.inf, max_yaw_rad=0.0,
                min_segment_km=math.inf, max_coordinate_km=0.0, max_sweep_rad=0.0,
@@ -532,8 +532,9 @@ def reference(p: HorizonProblem, offsets: np.ndarray) -> dict[str, float]:
                     dd = leg_d[i]
                     out["threat_cost"] += w_threat * dl.threat_km[v, j] / max(dd, 1e-9)
     # eq. 6 at equal time (or at equal index, the paper's literal form), and eq. 13
+    growth = p.separation_growth_kmps
     for a, b in zip(*p.pairs, strict=True):
-        near = math.inf
+        near = ahead = math.inf
         va, da, ta, ba = flights[a]
         vb, db, tb, bb = flights[b]
         if p.separation == "same_index":
@@ -547,14 +548,19 @@ def reference(p: HorizonProblem, offsets: np.ndarray) -> dict[str, float]:
                 hi = min(ta[i] + da[i], tb[j] + db[j], horizon, until[a], until[b])
                 if hi < lo:
                     continue
-                near = min(near, _window(va, da, ta, i, vb, db, tb, j, lo, hi) - ba(i) - bb(j))
-        _split(out, "separation", lim.min_separation_km, near, lim.separation_margin_km)
+                pads = ba(i) + bb(j)
+                near = min(near, _window(va, da, ta, i, vb, db, tb, j, lo, hi) - pads)
+                late = _window(va, da, ta, i, vb, db, tb, j, lo, hi, growth) - pads
+                ahead = min(ahead, late)
+        if p.separation == "same_index":
+            ahead = near
+        _split(out, "separation", lim.min_separation_km, near, lim.separation_margin_km, ahead)
         out["min_separation_km"] = min(out["min_separation_km"], near)
     for f_index, track in enumerate(p.fixed):
         for a, f in zip(*p.fixed_pairs, strict=True):
             if f != f_index:
                 continue
-            near = math.inf
+            near = ahead = math.inf
             va, da, ta, ba = flights[a]
             fv, fd, ft = _fixed_pieces(track, speed, horizon)
             for i in range(len(da)):
@@ -564,7 +570,10 @@ def reference(p: HorizonProblem, offsets: np.ndarray) -> dict[str, float]:
                     if hi < lo:
                         continue
                     near = min(near, _window(va, da, ta, i, fv, fd, ft, j, lo, hi) - ba(i))
-            _split(out, "separation", lim.min_separation_km, near, lim.separation_margin_km)
+                    late = _window(va, da, ta, i, fv, fd, ft, j, lo, hi, growth) - ba(i)
+                    ahead = min(ahead, late)
+            _split(out, "separation", lim.min_separation_km, near, lim.separation_margin_km,
+                   ahead)  # fmt: skip
             out["min_separation_km"] = min(out["min_separation_km"], near)
     for a in range(p.n_uavs):
         for b in range(a + 1, p.n_uavs):
@@ -697,16 +706,17 @@ def _polygon_ref(z, a, b) -> float:
     return -max([0.0, *(boundary(q) for q in (a, b, mid) if _winding(ring, q))])
 
 
-def _window(va, da, ta, i, vb, db, tb, j, lo, hi) -> float:
+def _window(va, da, ta, i, vb, db, tb, j, lo, hi, growth=0.0) -> float:
     """Closest approach of piece i of a and piece j of b over [lo, hi], by dense sampling of
-    the relative motion's closed form: a straight line, so its distance is convex in t."""
+    the relative motion's closed form: a straight line, so its distance is convex in t. With
+    ``growth``: the least of the distance less growth x t (convex too)."""
 
     def at(v, d, t0, k, t):
         f = 0.0 if d[k] <= 0 else (t - t0[k]) / d[k]
         return v[k] + f * (v[k + 1] - v[k])
 
     def gap(t):
-        return float(np.hypot(*(at(va, da, ta, i, t) - at(vb, db, tb, j, t))))
+        return float(np.hypot(*(at(va, da, ta, i, t) - at(vb, db, tb, j, t)))) - growth * t
 
     lo_t, hi_t = lo, hi
     for _ in range(100):  # golden-section search on a convex function
@@ -718,12 +728,17 @@ def _window(va, da, ta, i, vb, db, tb, j, lo, hi) -> float:
     return min(gap(lo), gap(hi), gap(0.5 * (lo_t + hi_t)))
 
 
-def _split(out: dict[str, float], name: str, limit: float, near: float, band: float) -> None:
+def _split(out: dict[str, float], name: str, limit: float, near: float, band: float,
+           ahead: float | None = None) -> None:  # fmt: skip
     """A clearance short of ``limit``: inside limit - band under ``name``, the band above it
-    under ``separation_band``."""
+    under ``separation_band``; for own pairs what the band's growth with the time ahead adds
+    (``ahead``: the least clearance less that growth) under ``separation_ahead``."""
     hard = max(limit - band - near, 0.0)
     out[name] += hard
     out["separation_band"] += max(limit - near, 0.0) - hard
+    if ahead is not None:
+        grown = max(limit - ahead, 0.0) - max(limit - near, 0.0)
+        out["separation_ahead"] += min(max(grown, 0.0), band)  # at most the band again
 
 
 def _fixed_pieces(track: FixedTrack, speed: float, horizon: float):
@@ -786,13 +801,14 @@ def test_every_term_equals_the_plain_loop_reference(precision, separation):
         # shorter one (pair_after_strike_s < escape_s), as in the planner.
         strike_target=np.array([[-5.0, -8.0, -0.05, 0.1, 3.0], [-8.0, -4.5, 0.0, 0.0, 3.0],
                                 [3.2, 2.4, 0.0, 0.0, 3.0], [0.0, 0.0, 0.0, 0.0, 0.0]]),
-        escape_s=6.0, pair_after_strike_s=2.5,
+        escape_s=6.0, pair_after_strike_s=2.5, separation_growth_kmps=0.03,
     )  # fmt: skip
     assert not p.frame.active.all() and p.pairs[0].size > 0 and p.fixed_pairs[0].size > 0
     offsets = rng.uniform(-6, 6, size=(25, 4, 4))
     offsets[:5] *= 0.05  # nearly straight
     rows = model_of(p).rows(offsets).astype(float)[:, 0].copy()  # one subproblem
     unstruck = model_of(dc_replace(p, strike_target=None)).rows(offsets).astype(float)[:, 0]
+    steady = model_of(dc_replace(p, separation_growth_kmps=0.0)).rows(offsets).astype(float)[:, 0]
     from planner_service.planning.terms import ROW
 
     # float64: atan2 is a polynomial good to 1.2e-7 rad per turn (flight.atan2).
@@ -811,6 +827,9 @@ def test_every_term_equals_the_plain_loop_reference(precision, separation):
         assert (rows[ROW[name]] > 0).any(), name  # every split is exercised
     for name in ("separation", "threat", "missile", "boundary", "zone"):
         assert (rows[ROW[name]] < unstruck[ROW[name]]).any(), name  # the strikes cut each
+    assert (rows[ROW["separation_ahead"]] > 0).any() and not steady[ROW["separation_ahead"]].any()
+    for name in ("separation", "separation_band"):  # the growth adds only its own tier
+        assert (rows[ROW[name]] == steady[ROW[name]]).all(), name
     assert (rows[ROW["zone"]] > 0).sum() >= 5  # the zones are in play
     ev = evaluate(p, offsets)
     for tier in range(4):
