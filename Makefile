@@ -29,8 +29,12 @@ lint: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/mypy
 
+# Two workers (pytest-xdist) for everything but the tests marked serial, which then run alone:
+# most of the suite waits on real-time flights over loopback, the serial ones bound timings.
+# Each xdist_group (a module's shared fixture, the float64 kernels' compile) stays on one worker.
 test: lint $(KERNELS)
-	$(BIN)/pytest -q
+	$(BIN)/pytest -q -n 2 --dist loadgroup --no-loadscope-reorder -m "not serial"
+	$(BIN)/pytest -q -m serial
 
 demo: $(KERNELS)
 	$(BIN)/planner-service demo

@@ -1,4 +1,4 @@
-"""Shared fixtures: the paper scenario and its t = 0 snapshot."""
+"""Shared fixtures: the paper scenario and its t = 0 snapshot; the order tests run in."""
 
 from __future__ import annotations
 
@@ -23,3 +23,9 @@ def paper() -> Scenario:
 @pytest.fixture(scope="session")
 def snapshot0(paper: Scenario) -> Snapshot:
     return snapshot_of(World(paper, seed=0))
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """The long tests (``slow``) first, each module's own order kept: pytest-xdist hands work
+    out in this order, and a long test started last would hold the run up alone at its end."""
+    items.sort(key=lambda item: item.get_closest_marker("slow") is None)

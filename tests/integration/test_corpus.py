@@ -42,6 +42,9 @@ from bench.corpus import (
 )
 from bench.scenarios import write_corpus
 
+# One worker runs the corpus that the tests here share, and runs them all.
+pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("corpus")]
+
 ROOT = Path(__file__).resolve().parents[2]
 DASK = Path(sys.executable).with_name("dask")
 GENERATOR_SEED, COUNT = 23, 2

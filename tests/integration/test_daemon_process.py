@@ -42,6 +42,7 @@ def receive(sock: socket.socket, want: str, timeout: float = 10.0) -> list[str]:
     return seen
 
 
+@pytest.mark.serial
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
 def test_notify_watchdog_and_clean_stop(short_dir: Path, sig: signal.Signals) -> None:
     config = write_config(short_dir)

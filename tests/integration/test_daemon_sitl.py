@@ -17,6 +17,8 @@ from planner_service.vehicle_missions import download_missions
 from sim.truth_judge import judge_truth
 from tests.integration.conftest import CLI, sitl_and_daemon
 
+pytestmark = pytest.mark.slow
+
 
 async def wait_cycles(service: object, n: int, timeout: float = 30.0) -> None:
     deadline = time.monotonic() + timeout
@@ -25,6 +27,7 @@ async def wait_cycles(service: object, n: int, timeout: float = 30.0) -> None:
         await asyncio.sleep(0.05)
 
 
+@pytest.mark.serial
 async def test_engagement_completes_through_the_daemon(short_dir: Path) -> None:
     speed = 5.0
     async with sitl_and_daemon(short_dir, "px4", speed) as (_sitl, service, _, _):

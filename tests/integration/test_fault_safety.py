@@ -28,6 +28,11 @@ from swarm_common.flight_modes import ARDUPILOT
 from swarm_common.scenario import load_scenario
 from tests.integration.conftest import PAPER
 
+# Real-time bounds: a strike seen by a cycle before the engagement ends, coasting within 3.7 s,
+# an upload within 4 s of AUTO. Beside another test's CPU load the cycles ran late and the
+# strike was seen by none (seed 3): run alone, after the parallel part (Makefile, test).
+pytestmark = [pytest.mark.slow, pytest.mark.serial]
+
 SPEED = 4.0
 ENGAGEMENT_S = 300.0  # the scenario's limit; the paper's engagement ends well before
 

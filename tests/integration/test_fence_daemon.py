@@ -26,6 +26,8 @@ from swarm_common.zones import Airspace, CircleZone, PolygonZone
 from tests.integration.inprocess import sim_and_service, wait_for
 from tests.mavproxy import MavProxy, start_mavproxy
 
+pytestmark = pytest.mark.slow
+
 ROOT = Path(__file__).resolve().parents[2]
 PAPER = ROOT / "config" / "scenario-paper.yaml"
 INCLUDE = PolygonZone(((-11.0, -11.0), (11.0, -11.0), (11.0, 11.0), (-11.0, 11.0)), inclusion=True)

@@ -47,6 +47,7 @@ def test_fuzz_is_seeded() -> None:
     assert sum(len(d.decode(x)) for x in framed) > 0.9 * len(framed)
 
 
+@pytest.mark.slow
 async def test_fuzz_burst_at_the_daemon(errors: ErrorCount) -> None:
     escaped: list[object] = []
     asyncio.get_running_loop().set_exception_handler(lambda _l, ctx: escaped.append(ctx))
@@ -61,6 +62,7 @@ async def test_fuzz_burst_at_the_daemon(errors: ErrorCount) -> None:
     assert not escaped
 
 
+@pytest.mark.slow
 async def test_fuzz_burst_at_the_sim(errors: ErrorCount) -> None:
     escaped: list[object] = []
     asyncio.get_running_loop().set_exception_handler(lambda _l, ctx: escaped.append(ctx))

@@ -40,6 +40,7 @@ def write_scenario(work: Path) -> Path:
     return path
 
 
+@pytest.mark.slow
 async def test_32v32_chain_drops_nothing_and_uploads_everything(
     short_dir: Path, caplog: pytest.LogCaptureFixture
 ) -> None:

@@ -18,6 +18,8 @@ from itertools import pairwise
 from pathlib import Path
 from typing import cast
 
+import pytest
+
 from planner_service.config import Endpoint, LinkConfig
 from planner_service.demo import config_for, free_udp_port
 from planner_service.mavlink.mission_items import first_seq, mission_items
@@ -26,6 +28,10 @@ from planner_service.uploader import UploadJob
 from swarm_common import flight_modes
 from swarm_common.mavlink import Decoder, Encoder, Message, mavlink2
 from swarm_common.scenario import load_scenario
+
+# Timing bounds (deadlines, timeouts) that another test's CPU load beside it could break: run
+# alone, after the parallel part of the suite (Makefile, test).
+pytestmark = pytest.mark.serial
 
 ROOT = Path(__file__).resolve().parents[2]
 PAPER = ROOT / "config" / "scenario-paper.yaml"
@@ -132,6 +138,7 @@ def check(what: str, counts: list[float], gave_up_s: float, timing: LinkConfig) 
     assert t - EARLY_S <= gave_up_s <= t + SLACK_S, what
 
 
+@pytest.mark.slow
 async def test_a_vehicle_uses_the_timing_of_the_link_it_is_heard_on(short_dir: Path) -> None:
     scenario = load_scenario(PAPER)
     ports = [free_udp_port(), free_udp_port()]

@@ -33,6 +33,7 @@ SPEED = "2"  # slow enough for a loaded 2-core CI machine, fast enough to see cy
 OWN, ENEMIES = 4, 4  # the paper's demo
 
 
+@pytest.mark.slow
 def test_live_map_in_headless_chromium(tmp_path: Path) -> None:
     with contextlib.ExitStack() as stack:
         try:

@@ -33,6 +33,10 @@ from swarm_common.yamlfields import ConfigError
 from tests.integration.conftest import CLI, sitl_and_daemon
 from tests.integration.test_daemon_process import BASE, write_config
 
+# Timing bounds (deadlines, timeouts) that another test's CPU load beside it could break: run
+# alone, after the parallel part of the suite (Makefile, test).
+pytestmark = pytest.mark.serial
+
 SPEED = 4.0
 PERIOD_S = 1.0 / SPEED  # the paper's Δt = 1 s of vehicle time, in wall seconds
 SLACK_S = 2.0
@@ -64,6 +68,7 @@ async def status_until(
         await asyncio.sleep(0.02)
 
 
+@pytest.mark.slow
 async def test_a_sigstopped_planner_is_replaced_within_its_deadline_and_the_engagement_succeeds(
     short_dir: Path,
 ) -> None:
@@ -186,6 +191,7 @@ class NotifyReceiver:
         return sum(1 for t, m in list(self.messages) if m == "WATCHDOG=1" and start <= t <= end)
 
 
+@pytest.mark.slow
 async def test_watchdog_is_fed_only_while_cycles_complete(
     short_dir: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:

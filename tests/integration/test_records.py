@@ -28,6 +28,9 @@ from planner_service.replay import ReplayOptions, replay_file
 from tests.integration.conftest import CLI, sitl_and_daemon
 from tests.mavproxy import MavProxy
 
+# One worker flies the recording that every test here reads, and runs them all.
+pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("records")]
+
 BIN = Path(sys.executable).parent
 CYCLES = 40
 OWN, ENEMIES, GCS = {1, 2, 3, 4}, {101, 102, 103, 104}, 245

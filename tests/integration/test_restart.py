@@ -15,6 +15,8 @@ import subprocess
 import time
 from pathlib import Path
 
+import pytest
+
 from planner_service.control import request
 from sim.link import OutAddress
 from sim.profiles import PROFILES
@@ -54,6 +56,7 @@ def all_uploaded(s: dict) -> bool:  # type: ignore[type-arg]
     return all(u["accepted"] >= 1 for u in s["uploads"].values())
 
 
+@pytest.mark.slow
 async def test_sigkill_and_restart_resumes_within_two_cycles(short_dir: Path) -> None:
     config = write_config(short_dir, BASE.replace("time_scale: 1.0", f"time_scale: {SPEED}"))
     port = int(config.read_text().split("udpin:127.0.0.1:")[1].split()[0])

@@ -30,6 +30,8 @@ from planner_service.service import Service
 from swarm_common.scenario import load_scenario
 from swarm_common.signing import Signing, write_key
 
+pytestmark = pytest.mark.slow  # 90 s of real-time wait: started first under pytest-xdist
+
 ROOT = Path(__file__).resolve().parents[2]
 PAPER = ROOT / "config" / "scenario-paper.yaml"
 LATE_S = 90.0  # beyond the one-minute window the spec gives a new stream

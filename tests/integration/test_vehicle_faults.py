@@ -11,8 +11,14 @@ from __future__ import annotations
 import asyncio
 from pathlib import Path
 
+import pytest
+
 from sim.dropout import Dropout
 from tests.integration.inprocess import sim_and_service, wait_for
+
+# Timing bounds (deadlines, timeouts) that another test's CPU load beside it could break: run
+# alone, after the parallel part of the suite (Makefile, test).
+pytestmark = pytest.mark.serial
 
 ROOT = Path(__file__).resolve().parents[2]
 PAPER = ROOT / "config" / "scenario-paper.yaml"
@@ -30,6 +36,7 @@ async def test_rebooted_vehicle_gets_its_mission_again(short_dir: Path) -> None:
         assert up.counters.no_mission_reported >= 1
 
 
+@pytest.mark.slow
 async def test_dropout_keeps_others_clear_and_takes_it_back(short_dir: Path) -> None:
     # UAV1 (sysid 2) is silent from t = 12 s to 32 s of sim time.
     drop = Dropout(sysid=2, start_s=12.0, duration_s=20.0)

@@ -8,6 +8,7 @@ import math
 from dataclasses import replace
 from pathlib import Path
 
+import pytest
 from conftest import running_sim, with_rules
 from mavgcs import Wp, waypoint
 
@@ -15,6 +16,10 @@ from sim.enemies import ADSB_FLAGS, EnemyFeed
 from swarm_common import geo
 from swarm_common.mavlink import mavlink2
 from swarm_common.scenario import EnemySpec, OwnSpec, Scenario
+
+# Timing bounds (deadlines, timeouts) that another test's CPU load beside it could break: run
+# alone, after the parallel part of the suite (Makefile, test).
+pytestmark = pytest.mark.serial
 
 UAV = 1
 

@@ -75,6 +75,7 @@ async def test_upload_download_set_current_clear(paper: Scenario, profile: str) 
         assert mc.mission_state == mavlink2.MISSION_STATE_NO_MISSION
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("profile", PROFILES)
 async def test_round_trip_under_20_percent_loss(paper: Scenario, profile: str) -> None:
     """Each upload completes or fails with an error; spec/px4 never hold a half mission."""
@@ -148,6 +149,7 @@ async def _finish_upload(gcs: Gcs, profile: str, items: list[object]) -> int:
         gcs.send(items[m.seq])
 
 
+@pytest.mark.serial
 @pytest.mark.parametrize("profile", PROFILES)
 async def test_out_of_sequence_item(paper: Scenario, profile: str) -> None:
     items = mission(profile, A)

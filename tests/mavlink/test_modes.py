@@ -131,6 +131,7 @@ async def test_do_set_mode_changes_heartbeat_mission_current_and_truth(
                               "by_compid"}  # fmt: skip
 
 
+@pytest.mark.serial
 async def test_a_mission_uploaded_in_loiter_is_stored_and_flown_back_in_mission(
     paper: Scenario,
 ) -> None:
@@ -342,6 +343,7 @@ async def test_mavsdk_hold_and_return_to_launch_on_px4(paper: Scenario, tmp_path
     assert [e["mode"] for e in mode_events(truth)] == ["LOITER", "RTL"]
 
 
+@pytest.mark.serial
 async def test_rtl_heads_to_the_launch_point_and_circles_there(
     paper: Scenario, tmp_path: Path
 ) -> None:

@@ -20,6 +20,9 @@ from bench.layouts import paper_layout, tiled_layout
 from bench.planner import BenchConfig, main, pick_best, pose, run_benchmark
 from swarm_common.scenario import Scenario
 
+# One worker runs the tiny benchmark that the tests here share.
+pytestmark = pytest.mark.xdist_group("bench-smoke")
+
 PAPER = Path(__file__).resolve().parents[2] / "config" / "scenario-paper.yaml"
 
 TINY = BenchConfig(

@@ -27,6 +27,9 @@ from planner_service.planning.problem import (
 from swarm_common.zones import Airspace, CircleZone, PolygonZone
 from tests.unit.horizon import LIMITS, R_TURN, problem
 
+# The float64 kernels compile (~40 s) on their first call: one worker pays that, not each.
+pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("cost-float64")]
+
 # --- hand-worked cases -----------------------------------------------------------------------
 
 

@@ -231,6 +231,7 @@ async def test_server_serves_the_page_and_nothing_that_writes(
     assert server.hub.observe not in service.observers
 
 
+@pytest.mark.serial
 async def test_event_stream_pushes_each_cycle_and_ends_on_stop(
     paper: Scenario, snapshot0: Snapshot
 ) -> None:

@@ -32,6 +32,10 @@ from planner_service.plan_worker import (
 )
 from planner_service.planning.rhc import RhcPlanner
 
+# Timing bounds (deadlines, timeouts) that another test's CPU load beside it could break: run
+# alone, after the parallel part of the suite (Makefile, test).
+pytestmark = pytest.mark.serial
+
 SLACK_S = 2.0
 """On top of a deadline: the kill and reap take ms; the shared 2-core machine is often busy."""
 READY_WITHIN_S = 60.0
