@@ -7,6 +7,7 @@ STAMP := $(VENV)/.installed
 # changed would load stale code. So any change under planning/ drops the whole cache and
 # compiles afresh (about 30 s), before the tests.
 KERNELS := $(VENV)/.kernels
+WORKERS ?= 2
 
 .PHONY: venv kernels test lint demo bench clean
 
@@ -33,7 +34,7 @@ lint: $(STAMP)
 # most of the suite waits on real-time flights over loopback, the serial ones bound timings.
 # Each xdist_group (a module's shared fixture, the float64 kernels' compile) stays on one worker.
 test: lint $(KERNELS)
-	$(BIN)/pytest -q -n 2 --dist loadgroup --no-loadscope-reorder -m "not serial"
+	$(BIN)/pytest -q -n $(WORKERS) --dist loadgroup --no-loadscope-reorder -m "not serial"
 	$(BIN)/pytest -q -m serial
 
 demo: $(KERNELS)
