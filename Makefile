@@ -30,10 +30,12 @@ lint: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/mypy
 
-# Two workers (pytest-xdist) for everything but the tests marked serial, which then run alone:
-# most of the suite waits on real-time flights over loopback, the serial ones bound timings.
-# Each xdist_group (a module's shared fixture, the float64 kernels' compile) stays on one worker.
-test: lint $(KERNELS)
+# WORKERS pytest-xdist workers for everything but the tests marked serial, which then run alone
+# (they bound real-time deadlines that another test's load beside them could break). Each
+# xdist_group (a module's shared fixture, the float64 kernels' compile) stays on one worker.
+# Two workers halve the wall time on two cores; a third gains nothing (docs/performance.md).
+test: $(STAMP)
+	$(MAKE) --jobs=2 lint kernels  # mypy (about 20 s) beside the kernels' compile (about 30 s)
 	$(BIN)/pytest -q -n $(WORKERS) --dist loadgroup --no-loadscope-reorder -m "not serial"
 	$(BIN)/pytest -q -m serial
 
