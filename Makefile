@@ -7,6 +7,7 @@ STAMP := $(VENV)/.installed
 # changed would load stale code. So any change under planning/ drops the whole cache and
 # compiles afresh (about 30 s), before the tests.
 KERNELS := $(VENV)/.kernels
+WORKERS ?= 2
 
 .PHONY: venv kernels test lint demo bench clean
 
@@ -29,8 +30,14 @@ lint: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/mypy
 
-test: lint $(KERNELS)
-	$(BIN)/pytest -q
+# WORKERS pytest-xdist workers for everything but the tests marked serial, which then run alone
+# (they bound real-time deadlines that another test's load beside them could break). Each
+# xdist_group (a module's shared fixture, the float64 kernels' compile) stays on one worker.
+# Two workers halve the wall time on two cores; a third gains nothing (docs/performance.md).
+test: $(STAMP)
+	$(MAKE) --jobs=2 lint kernels  # mypy (about 20 s) beside the kernels' compile (about 30 s)
+	$(BIN)/pytest -q -n $(WORKERS) --dist loadgroup --no-loadscope-reorder -m "not serial"
+	$(BIN)/pytest -q -m serial
 
 demo: $(KERNELS)
 	$(BIN)/planner-service demo
