@@ -58,6 +58,7 @@ class CycleRecord:
     assignment: tuple[tuple[str, str], ...] = ()  # auto: (UAV, enemy) hunted this cycle
     snapshot: Snapshot | None = None  # what it planned from (for ``recheck``)
     warm: dict[tuple[str, bool], FloatArray] | None = None  # the planner's warm start then
+    held: tuple[str, ...] = ()  # with the snapshot: the UAVs the cycle before held off
 
     @property
     def tiers(self) -> tuple[float, ...]:
@@ -267,6 +268,7 @@ def run_engagement(
     while not referee.ended:
         snapshot = silent_flown_on(snapshot_of(world), world, silent_since)
         warm = dict(planner.warm_start) if keep_snapshots else None
+        held = tuple(sorted(planner.held)) if keep_snapshots else ()
         started = time.perf_counter()
         plan = planner.step(snapshot)
         plan_ms = (time.perf_counter() - started) * 1000.0
@@ -287,6 +289,7 @@ def run_engagement(
             holding=tuple(p.id for p in plan.plans if p.holding),
             snapshot=snapshot if keep_snapshots else None,
             warm=warm,
+            held=held,
         )
         if plan.result is not None and not plan.result.feasible:
             _warn_infeasible(record)
@@ -337,8 +340,8 @@ def recheck(
     scenario: Scenario, record: CycleRecord, factor: int = 10, seed: int = 1
 ) -> PlanBreakdown | None:
     """The same cycle posed again with ``factor`` times the optimiser's budget (iterations),
-    from the same snapshot and warm start: does a feasible plan exist that the planner missed?
-    Needs a record kept with ``keep_snapshots``."""
+    from the same snapshot, warm start and holding: does a feasible plan exist that the planner
+    missed? Needs a record kept with ``keep_snapshots``."""
     if record.snapshot is None:
         raise ValueError("recheck needs the cycle's snapshot: run with keep_snapshots=True")
     params = replace(scenario.planner, iterations=scenario.planner.iterations * factor)
@@ -347,6 +350,7 @@ def recheck(
         turn_rate_dps=scenario.turn_rate_dps,
     )  # fmt: skip
     planner.warm_start.update(record.warm or {})
+    planner.held = frozenset(record.held)
     return planner.step(record.snapshot).breakdown
 
 

@@ -53,6 +53,7 @@ from planner_service.planning.problem import (
     TIER_CRITICAL,
     TIER_ESCAPE,
     TIER_THREAT,
+    TIER_TURN,
     Discs,
     FixedTrack,
     HorizonProblem,
@@ -411,6 +412,12 @@ class RhcPlanner:
     so without this a UAV whose approach is blocked pushes on into the blocking enemy. It takes
     the hunt up again as soon as a clear approach exists (the hunting plan is posed every
     cycle).
+
+    A UAV held last cycle (``held``) stays a candidate for holding while its group's hunting
+    plan breaks a constraint above the turns, even when its own path alone is clear: the clear
+    path may be what takes it into another UAV. Without it, two UAVs held side by side lost the
+    plan that kept them apart the cycle one of them was cleared to hunt again, and no hunting
+    plan from there could (``docs/reliability.md`` "Holding kept").
     """
 
     def __init__(
@@ -440,6 +447,7 @@ class RhcPlanner:
         self.pool = ThreadPoolExecutor(1, "cost") if params.threads > 1 else None
         # (id, holding) -> the path last planned for it: the next cycle's warm start.
         self.warm_start: dict[tuple[str, bool], FloatArray] = {}
+        self.held: frozenset[str] = frozenset()  # the UAVs last cycle's plan held off
         self.assigner = (
             Assigner(pins or {}, params.reassign_gain_s, self.speed_kmps, rules.strike_range_km,
                      area_half_width_km, self.turn_rate_dps,
@@ -500,16 +508,25 @@ class RhcPlanner:
             for k, v in enumerate(g)
             if self._blocked(part, k)
         )
+        kept = frozenset(
+            planned[v].id
+            for g, part in zip(groups, parts, strict=True)
+            if _breaks_above_turns(part[1])
+            for v in g
+            if planned[v].id in self.held
+        )
         held: set[str] = set()
-        if blocked:
-            hold = self._pose(snapshot, planned, blocked)
-            redo = [i for i, g in enumerate(groups) if any(planned[v].id in blocked for v in g)]
-            again = self._solve_groups(hold, [groups[i] for i in redo], planned, blocked, clock)
+        for holding in dict.fromkeys(h for h in (blocked, blocked | kept) if h):
+            hold = self._pose(snapshot, planned, holding)
+            redo = [i for i, g in enumerate(groups) if any(planned[v].id in holding for v in g)]
+            again = self._solve_groups(hold, [groups[i] for i in redo], planned, holding, clock)
             for i, candidate in zip(redo, again, strict=True):
                 if tuple(candidate[1].violation) < tuple(parts[i][1].violation):
                     parts[i] = candidate
-                    held |= {planned[v].id for v in groups[i] if planned[v].id in blocked}
-        return self._commit(snapshot, planned, groups, parts, frozenset(held))
+                    held -= {planned[v].id for v in groups[i]}
+                    held |= {planned[v].id for v in groups[i] if planned[v].id in holding}
+        self.held = frozenset(held)
+        return self._commit(snapshot, planned, groups, parts, self.held)
 
     def _solve_groups(
         self,
@@ -741,6 +758,12 @@ def _spread_turn(problem: HorizonProblem) -> FloatArray:
         steps = np.diff(np.concatenate([[0.0], f.along[v, :used]]))
         out[v, :used] = np.cumsum(steps * np.tan(legs))
     return out.ravel()
+
+
+def _breaks_above_turns(result: OptimResult) -> bool:
+    """The plan breaks a constraint the vehicle cannot absorb by turning later (tiers above
+    the turns: missile range, separation, escape, threat radius and area)."""
+    return any(result.violation[t] > 0.0 for t in range(TIER_TURN))
 
 
 def _solo(problem: HorizonProblem, v: int) -> HorizonProblem:
