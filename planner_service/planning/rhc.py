@@ -52,8 +52,8 @@ from planner_service.planning.intercept import aim_point
 from planner_service.planning.problem import (
     TIER_CRITICAL,
     TIER_ESCAPE,
+    TIER_SEPARATION,
     TIER_THREAT,
-    TIER_TURN,
     Discs,
     FixedTrack,
     HorizonProblem,
@@ -414,8 +414,8 @@ class RhcPlanner:
     cycle).
 
     A UAV held last cycle (``held``) stays a candidate for holding while its group's hunting
-    plan breaks a constraint above the turns, even when its own path alone is clear: the clear
-    path may be what takes it into another UAV. Without it, two UAVs held side by side lost the
+    plan breaks own separation, even when its own path alone is clear: the clear path may be
+    what takes it into another UAV. Without it, two UAVs held side by side lost the
     plan that kept them apart the cycle one of them was cleared to hunt again, and no hunting
     plan from there could (``docs/reliability.md`` "Holding kept").
     """
@@ -511,7 +511,7 @@ class RhcPlanner:
         kept = frozenset(
             planned[v].id
             for g, part in zip(groups, parts, strict=True)
-            if _breaks_above_turns(part[1])
+            if _breaks_separation(part[1])
             for v in g
             if planned[v].id in self.held
         )
@@ -760,10 +760,10 @@ def _spread_turn(problem: HorizonProblem) -> FloatArray:
     return out.ravel()
 
 
-def _breaks_above_turns(result: OptimResult) -> bool:
-    """The plan breaks a constraint the vehicle cannot absorb by turning later (tiers above
-    the turns: missile range, separation, escape, threat radius and area)."""
-    return any(result.violation[t] > 0.0 for t in range(TIER_TURN))
+def _breaks_separation(result: OptimResult) -> bool:
+    """The plan breaks d_min (or a loitering aircraft's circle): a constraint of pairs, which
+    ``RhcPlanner._blocked``, judging each UAV's own path alone, does not see."""
+    return bool(result.violation[TIER_SEPARATION] > 0.0)
 
 
 def _solo(problem: HorizonProblem, v: int) -> HorizonProblem:
