@@ -516,9 +516,11 @@ class RhcPlanner:
             if planned[v].id in self.held
         )
         held: set[str] = set()
-        for holding in dict.fromkeys(h for h in (blocked, blocked | kept) if h):
+        for holding, new in ((blocked, blocked), (blocked | kept, kept - blocked)):
+            if not new:
+                continue
             hold = self._pose(snapshot, planned, holding)
-            redo = [i for i, g in enumerate(groups) if any(planned[v].id in holding for v in g)]
+            redo = [i for i, g in enumerate(groups) if any(planned[v].id in new for v in g)]
             again = self._solve_groups(hold, [groups[i] for i in redo], planned, holding, clock)
             for i, candidate in zip(redo, again, strict=True):
                 if tuple(candidate[1].violation) < tuple(parts[i][1].violation):
