@@ -10,6 +10,7 @@ apart (the 10x and 30x checks agree). The flight had 16 s of separation under 1 
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -19,6 +20,7 @@ from planner_service import typed_json
 from planner_service.planning.problem import TIER_SEPARATION
 from planner_service.planning.rhc import CyclePlan, RhcPlanner
 from planner_service.planning.snapshot import Snapshot
+from planner_service.simulate import CycleRecord, recheck
 from swarm_common.scenario import Scenario, load_scenario
 
 DATA = Path(__file__).parent / "data"
@@ -57,3 +59,16 @@ def test_without_last_cycles_holding_the_hunt_takes_them_inside_d_min(cycle) -> 
     _, plan = _step(cycle, frozenset())
     assert plan.breakdown.tiers[TIER_SEPARATION] > 0.1, plan.breakdown.tiers
     assert "UAV1" not in {p.id for p in plan.plans if p.holding}
+
+
+def test_recheck_poses_the_cycle_with_the_holding_it_was_planned_with(cycle) -> None:
+    """``simulate.recheck`` (the corpus's 10x check) must start from the same hold, or it
+    judges another problem than the one the planner had."""
+    scenario, snapshot, record = cycle
+    warm = {(w["id"], w["holding"]): np.array(w["path"]) for w in record["warm_start"]}
+    kept = CycleRecord(61.0, 0.0, None, None, 6, snapshot=snapshot, warm=warm,
+                       held=tuple(record["held"]))  # fmt: skip
+    again = recheck(scenario, kept, factor=1)
+    assert again is not None and again.tiers[TIER_SEPARATION] == 0.0, again
+    fresh = recheck(scenario, replace(kept, held=()), factor=1)
+    assert fresh is not None and fresh.tiers[TIER_SEPARATION] > 0.1, fresh
