@@ -11,10 +11,13 @@ WORKERS ?= 2
 
 .PHONY: venv kernels test lint demo bench clean
 
+# uv (from PyPI, into the venv) installs the same packages as pip in about a third of the time
+# (docs/performance.md); pip does it if uv cannot.
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
-	$(BIN)/pip install --quiet --upgrade pip
-	$(BIN)/pip install --quiet -e '.[dev]'
+	$(BIN)/pip install --quiet uv
+	$(BIN)/uv pip install --quiet --python $(BIN)/python -e '.[dev]' \
+		|| $(BIN)/pip install --quiet -e '.[dev]'
 	touch $(STAMP)
 
 venv: $(STAMP)
