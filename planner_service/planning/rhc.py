@@ -417,7 +417,8 @@ class RhcPlanner:
     plan breaks own separation, even when its own path alone is clear: the clear path may be
     what takes it into another UAV. Without it, two UAVs held side by side lost the
     plan that kept them apart the cycle one of them was cleared to hunt again, and no hunting
-    plan from there could (``docs/reliability.md`` "Holding kept").
+    plan from there could (``docs/reliability.md`` "Holding kept while the hunt breaks
+    separation").
     """
 
     def __init__(
