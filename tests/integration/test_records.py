@@ -131,7 +131,12 @@ async def test_mavproxy_sees_every_vehicle_in_the_played_back_tlog(
     reader = asyncio.create_task(read())
     sender = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}")
     try:
-        await asyncio.sleep(2.0)  # MAVProxy binds its port
+        # What is sent before MAVProxy binds its port is lost: wait for it (on a loaded CI
+        # machine it took more than the 2 s once slept here).
+        bound = time.monotonic() + 30.0
+        while not any("Waiting for heartbeat" in x for x in lines):
+            assert time.monotonic() < bound, lines[-20:]
+            await asyncio.sleep(0.05)
         first: float | None = None
         started = time.monotonic()
         for tlog in _tlogs(recording):

@@ -304,10 +304,12 @@ async def test_a_page_that_stops_reading_is_dropped_without_holding_the_loop(
         deadline = time.monotonic() + 60.0
         while server.hub.clients:  # megabytes of state for a page that never reads
             assert time.monotonic() < deadline, "the page that does not read was never dropped"
-            started = time.perf_counter()
+            # CPU time of the loop's thread: what the page costs the loop, not what the other
+            # processes of a loaded machine take from it (wall time failed under CI load).
+            started = time.thread_time()
             service.observers[0](_record(k, snapshot0))
             await asyncio.sleep(0.002)
-            worst = max(worst, time.perf_counter() - started)
+            worst = max(worst, time.thread_time() - started)
             assert page.queue.qsize() <= CLIENT_QUEUE
             k += 1
         assert page.dropped > 0 and worst < 0.5, (page.dropped, worst)
