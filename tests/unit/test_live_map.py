@@ -283,6 +283,10 @@ def test_a_missing_browser_says_how_to_install_it(monkeypatch: pytest.MonkeyPatc
     assert "apt-get install -y chromium chromium-driver" in str(err.value)
 
 
+# Each cycle's event carries the history so far, so the loop's work per cycle grows until the
+# page is dropped; beside another test's load the drop came later and one cycle cost 0.53 s of
+# the loop thread's CPU: run alone (Makefile, test).
+@pytest.mark.serial
 async def test_a_page_that_stops_reading_is_dropped_without_holding_the_loop(
     paper: Scenario, snapshot0: Snapshot, monkeypatch: pytest.MonkeyPatch
 ) -> None:
